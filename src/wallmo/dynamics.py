@@ -1,0 +1,142 @@
+"""Rigid-body dynamics of WallMo's arm: tau = M(q) qdd + V(q, qd) + g(q) + F(qd)  (eq. 5).
+
+The paper gives Table 4 and says "constructed using the procedure in Craig
+(2005)"; it leaves the geometry partly open.  The conventions used here:
+
+* planar, gravity ``p.gravity`` = 9.81 m/s^2 along -y of the base frame;
+* the prismatic axis is u = (cos q1, sin q1); the joint-3 origin is
+  o3 = q2*u + a2*n with n = (sin q1, -cos q1)  (this reproduces eq. (3));
+* link 1's centre of mass is at lc1 = h1/2 along u; link 2's at (q2 - h2/2) along u;
+* link 3 with its glass has its centre of mass lc3 = 2*h3/3 from o3 along the
+  panel's up axis w = (cos(q1+q3), sin(q1+q3)).  The paper's "2a3/3" names an
+  undefined a3; we read it as 2*h3/3;
+* out-of-plane inertias I_{1,33}, I_{2,11}, I_{3,33} as printed in Table 4;
+  link 2 turns with q1, link 3 with q1 + q3;
+* friction is viscous, F = k_f * qd.
+
+Units: q in (rad, m, rad), qd in (rad/s, m/s, rad/s), tau in (N.m, N, N.m).
+
+All functions are closed-form scalar code (3x3 numpy calls cost more than
+the arithmetic at this size); the public ones return numpy arrays.
+"""
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from .params import DEFAULT, RobotParams
+
+
+def mass_matrix_terms(q2: float, s3: float, c3: float, p: RobotParams = DEFAULT):
+    """The six independent entries (M11, M12, M13, M22, M23, M33) of M(q).
+
+    M depends on q2 [m] and q3 (through s3 = sin q3, c3 = cos q3) only.
+    """
+    m3, a2, l3 = p.m3, p.a2, p.lc3
+    d2 = q2 - p.lc2
+    m11 = (p.m1 * p.lc1 ** 2 + p.m2 * d2 * d2
+           + m3 * (q2 * q2 + a2 * a2 + l3 * l3 + 2 * q2 * l3 * c3 - 2 * a2 * l3 * s3)
+           + p.I1 + p.I2 + p.I3)
+    m12 = m3 * (a2 - l3 * s3)
+    m13 = m3 * l3 * (q2 * c3 - a2 * s3 + l3) + p.I3
+    m22 = p.m2 + m3
+    m23 = -m3 * l3 * s3
+    m33 = m3 * l3 * l3 + p.I3
+    return m11, m12, m13, m22, m23, m33
+
+
+def bias_terms(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT,
+               friction: bool = True) -> tuple[float, float, float]:
+    """V(q, qd) + g(q) (+ F(qd) if ``friction``): every torque but M qdd [N.m, N, N.m]."""
+    q1, q2, q3 = q
+    w1, v2, w3 = qd
+    s3, c3 = math.sin(q3), math.cos(q3)
+    m3, a2, l3 = p.m3, p.a2, p.lc3
+    # Partial derivatives of M: dM/dq2 and dM/dq3 (M does not depend on q1).
+    d11_2 = 2 * p.m2 * (q2 - p.lc2) + 2 * m3 * (q2 + l3 * c3)
+    d13_2 = m3 * l3 * c3
+    d11_3 = -2 * m3 * l3 * (q2 * s3 + a2 * c3)
+    d12_3 = -m3 * l3 * c3
+    d13_3 = -m3 * l3 * (q2 * s3 + a2 * c3)
+    d23_3 = -m3 * l3 * c3
+    # V = Mdot qd - 1/2 [qd^T dM/dq_i qd]_i
+    md11 = d11_2 * v2 + d11_3 * w3
+    md12 = d12_3 * w3
+    md13 = d13_2 * v2 + d13_3 * w3
+    md23 = d23_3 * w3
+    v1 = md11 * w1 + md12 * v2 + md13 * w3
+    vv2 = md12 * w1 + md23 * w3 - 0.5 * (d11_2 * w1 * w1 + 2 * d13_2 * w1 * w3)
+    v3 = md13 * w1 + md23 * v2 - 0.5 * (d11_3 * w1 * w1 + 2 * d12_3 * w1 * v2
+                                        + 2 * d13_3 * w1 * w3 + 2 * d23_3 * v2 * w3)
+    g1, g2, g3 = _gravity(q1, q2, q3, p)
+    b1, b2, b3 = v1 + g1, vv2 + g2, v3 + g3
+    if friction:
+        b1 += p.k_f[0] * w1
+        b2 += p.k_f[1] * v2
+        b3 += p.k_f[2] * w3
+    return b1, b2, b3
+
+
+def _gravity(q1: float, q2: float, q3: float, p: RobotParams) -> tuple[float, float, float]:
+    s1, c1 = math.sin(q1), math.cos(q1)
+    c13 = math.cos(q1 + q3)
+    g = p.gravity
+    g3 = g * p.m3 * p.lc3 * c13
+    g2 = g * (p.m2 + p.m3) * s1
+    g1 = g * (p.m1 * p.lc1 * c1 + p.m2 * (q2 - p.lc2) * c1 + p.m3 * (q2 * c1 + p.a2 * s1)) + g3
+    return g1, g2, g3
+
+
+def mass_matrix(q: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
+    """Joint-space mass matrix M(q) (3x3, symmetric positive definite)."""
+    m11, m12, m13, m22, m23, m33 = mass_matrix_terms(q[1], math.sin(q[2]), math.cos(q[2]), p)
+    return np.array([[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]])
+
+
+def coriolis(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
+    """Centrifugal and Coriolis torques V(q, qd) [N.m, N, N.m]."""
+    return np.array(bias_terms(q, qd, p, friction=False)) - gravity(q, p)
+
+
+def gravity(q: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
+    """Gravity torques g(q) [N.m, N, N.m]."""
+    return np.array(_gravity(q[0], q[1], q[2], p))
+
+
+def friction(qd: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
+    """Viscous friction F(qd) = k_f * qd [N.m, N, N.m]."""
+    return np.array([p.k_f[i] * qd[i] for i in range(3)])
+
+
+def inverse_dynamics(q, qd, qdd, p: RobotParams = DEFAULT) -> np.ndarray:
+    """Joint torques tau = M qdd + V + g + F that produce accelerations qdd."""
+    return mass_matrix(q, p) @ np.asarray(qdd, float) + np.array(bias_terms(q, qd, p))
+
+
+def forward_dynamics(q, qd, tau, p: RobotParams = DEFAULT) -> np.ndarray:
+    """Accelerations qdd [rad/s^2, m/s^2, rad/s^2] under joint torques tau."""
+    return np.linalg.solve(mass_matrix(q, p), np.asarray(tau, float) - np.array(bias_terms(q, qd, p)))
+
+
+def com_positions(q: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
+    """Centres of mass of links 1, 2, 3 in the base frame (3x2) [m]."""
+    q1, q2, q3 = q
+    u = np.array([math.cos(q1), math.sin(q1)])
+    n = np.array([math.sin(q1), -math.cos(q1)])
+    w = np.array([math.cos(q1 + q3), math.sin(q1 + q3)])
+    o3 = q2 * u + p.a2 * n
+    return np.array([p.lc1 * u, (q2 - p.lc2) * u, o3 + p.lc3 * w])
+
+
+def kinetic_energy(q, qd, p: RobotParams = DEFAULT) -> float:
+    """Kinetic energy 1/2 qd^T M qd [J]."""
+    qd = np.asarray(qd, float)
+    return 0.5 * float(qd @ mass_matrix(q, p) @ qd)
+
+
+def potential_energy(q, p: RobotParams = DEFAULT) -> float:
+    """Gravitational potential energy [J], zero at y = 0 of the base frame."""
+    y = com_positions(q, p)[:, 1]
+    return p.gravity * float(p.m1 * y[0] + p.m2 * y[1] + p.m3 * y[2])
