@@ -1,0 +1,14 @@
+"""wallmo: the WallMo glass-panel mounting robot (Sloth & Pedersen, IFAC 2017).
+
+The package's core modules are plain numpy and know nothing of FMI:
+:mod:`~wallmo.params` (the paper's tables), :mod:`~wallmo.kinematics`,
+:mod:`~wallmo.dynamics`, :mod:`~wallmo.drives`, :mod:`~wallmo.plant`,
+:mod:`~wallmo.primitives`, :mod:`~wallmo.controller`,
+:mod:`~wallmo.joystick`, :mod:`~wallmo.scenarios` and
+:mod:`~wallmo.simulation`.  SI units throughout.
+"""
+from .params import DEFAULT, RobotParams
+from .simulation import FIELDS, UNITS, simulate
+
+__all__ = ["DEFAULT", "RobotParams", "FIELDS", "UNITS", "simulate"]
+__version__ = "0.1.0"

@@ -1,0 +1,99 @@
+"""Velocity PID joint drives with torque limits (paper Table 5), solved with the arm.
+
+Each joint i has a velocity PID on e_i = r_i - qd_i, where r_i is the speed
+reference held over one control period of length h:
+
+    tau_i = clip(P_i e_i + I_i z_i + D_i (dr_i/h - qdd_i),  -tau_max_i, tau_max_i)
+
+* ``dr_i/h`` is the change of the held reference over the last control period,
+  applied for the whole period (the derivative of a held reference is an
+  impulse at the period start; this spreads its integral over the period);
+* ``qdd_i`` is the joint's own acceleration, so the D term acts as an added
+  inertia: unsaturated, (M + diag(D)) qdd = P e + I z + D dr/h - V - g - F.
+
+Why this form: the D gains (500, 500, 50) exceed the joints' own inertia; a
+backward-difference D term on the error is unstable at every step size, a
+filtered derivative is very stiff, and D on the measurement alone drops a
+feedforward the loop needs.  With the torque limits the D qdd term makes an
+algebraic loop in qdd, which :func:`solve_drives` solves exactly on the active
+set of saturated joints.
+
+Anti-windup: the integrator z_i stops while drive i is saturated and its error
+would push it further into the limit (conditional integration).
+"""
+from __future__ import annotations
+
+from itertools import product
+
+_ALL_SIGNS = tuple(product((0, 1, -1), repeat=3))
+
+
+def _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, b1, b2, b3):
+    """Solve a 3x3 linear system by cofactors (scalar, no allocation)."""
+    c11 = a22 * a33 - a23 * a32
+    c12 = a23 * a31 - a21 * a33
+    c13 = a21 * a32 - a22 * a31
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    x1 = (b1 * c11 + b2 * (a13 * a32 - a12 * a33) + b3 * (a12 * a23 - a13 * a22)) / det
+    x2 = (b1 * c12 + b2 * (a11 * a33 - a13 * a31) + b3 * (a13 * a21 - a11 * a23)) / det
+    x3 = (b1 * c13 + b2 * (a12 * a31 - a11 * a32) + b3 * (a11 * a22 - a12 * a21)) / det
+    return x1, x2, x3
+
+
+def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False)):
+    """Accelerations and applied torques of arm + drives at one instant.
+
+    Args:
+        mterms: (M11, M12, M13, M22, M23, M33) of the mass matrix.
+        bias: V + g + F [N.m, N, N.m].
+        u: the drive command without its acceleration term, P e + I z + D dr/h.
+        d_gain: D gains; tau_max: torque limits (symmetric).
+        signs: active-set guess (-1, 0, +1 per joint), e.g. the last solution.
+        locked: joints held at an end stop (qdd = 0; the stop takes the reaction).
+
+    Returns:
+        (qdd, tau, signs): accelerations, applied torques, and the active set
+        (+1/-1: drive at its upper/lower torque limit).
+
+    The solution is unique: tau = clip(u - D qdd) is monotone in qdd and M is
+    positive definite.  The active set is iterated from ``signs`` and, should
+    that ever cycle, found by enumerating all 27 sets.
+    """
+    for attempt in range(8):
+        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+        if new == signs:
+            return qdd, tau, signs
+        signs = new
+    for signs in _ALL_SIGNS:     # pragma: no cover - a safety net; never seen to trigger
+        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+        if new == signs:
+            return qdd, tau, signs
+    raise RuntimeError("drive active-set solve found no consistent saturation pattern")
+
+
+def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
+    m11, m12, m13, m22, m23, m33 = mterms
+    rows = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
+    rhs = [0.0, 0.0, 0.0]
+    for i in range(3):
+        if locked[i]:
+            rows[i] = [0.0, 0.0, 0.0]
+            rows[i][i] = 1.0
+        elif signs[i]:
+            rhs[i] = signs[i] * tau_max[i] - bias[i]
+        else:
+            rows[i][i] += d_gain[i]
+            rhs[i] = u[i] - bias[i]
+    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = rows
+    qdd = _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, rhs[0], rhs[1], rhs[2])
+    tau = [0.0, 0.0, 0.0]
+    new = [0, 0, 0]
+    for i in range(3):
+        t = u[i] - d_gain[i] * qdd[i]
+        if t > tau_max[i]:
+            new[i], t = 1, tau_max[i]
+        elif t < -tau_max[i]:
+            new[i], t = -1, -tau_max[i]
+        tau[i] = t
+    return qdd, tuple(tau), tuple(new)
+

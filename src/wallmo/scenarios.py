@@ -1,0 +1,189 @@
+"""Built-in scenarios: start pose, payload, path speeds and the operator's joystick profile.
+
+Every number that defines a scenario is typed here once; the FMUs' default
+parameters, the SSP's .ssv files and the reference simulation all read them.
+
+* ``hold``  - mode 0 at the lift start pose: the arm must keep its pose.
+* ``lift``  - the paper's Section 6: from q0 = (1.1 rad, 0.8 m, 0.4708 rad)
+  (panel vertical, theta = 0), mode Lift, alpha ramps 0 -> 1 over 0.2 s then
+  holds, s_max = 3 m/s, 0.25 s.  Nominal saturates joint 1 (and then 2) and
+  leaves the path (Fig. 9); the reference stays inside q2's range.
+* ``slide`` - same start and stick profile, mode Slide, s_max = 3 rad/s:
+  the panel tilts by 0.45 rad; nominal saturates joints 1 and 3 and stays
+  inside the joint ranges (alpha = -1 would drive q1 and q3 into their stops
+  from this pose).
+* ``move``  - same start and stick profile, mode Move, s_max = 1.5 m/s:
+  the panel top moves 0.22 m in x; nominal saturates joint 3 (alpha = -1:
+  joint 1, and q2 reaches its lower stop).
+* ``install`` - the 3-step installation of Fig. 5 at operator speeds where
+  no drive saturates: Move the panel top under the top rail (x = rail_x),
+  Slide it into the top rail until the panel is vertical (the top rises by
+  2 delta_y (1 - cos theta0) into the rail), then Lift (lower) it until the
+  top is at seat_y, which seats the panel's bottom in the bottom rail.
+
+Scenario parameters are keyword arguments of the builders (see
+:data:`BUILDERS`); :func:`get` makes a scenario by name.
+"""
+from __future__ import annotations
+
+import inspect
+import math
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import Any, Callable
+
+from .joystick import Profile
+from .kinematics import check_joint_limits, forward
+from .params import DEFAULT
+
+#: Start joints of the paper's Lift simulation (panel vertical) [rad, m, rad].
+LIFT_Q0 = (1.1, 0.8, 0.4708)
+#: Default control (communication) period [s].
+STEP = 1e-3
+#: Default path speeds (Move [m/s], Slide [rad/s], Lift [m/s]) of an operator
+#: at which no drive saturates: these are the install scenario's and the
+#: controller FMU's defaults.
+OPERATOR_S_MAX = (0.1, 0.1, 0.05)
+
+#: Install scenario: start joints (panel tilted by 0.14 rad) [rad, m, rad].
+INSTALL_Q0 = (1.0, 0.8, 0.7108)
+#: Install scenario: x of the rails' centre line at the panel top [m].
+INSTALL_RAIL_X = 0.75
+#: Install scenario: y of the panel top when seated in the bottom rail [m].
+INSTALL_SEAT_Y = 1.615
+#: Time the stick takes from rest to full deflection and back [s].
+INSTALL_RAMP = 0.25
+#: Pause between two primitives, stick at rest [s].
+INSTALL_PAUSE = 0.5
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A runnable scenario.
+
+    Attributes: ``q0`` start joints [rad, m, rad]; ``payload`` [kg]; ``s_max``
+    (Move [m/s], Slide [rad/s], Lift [m/s]); ``stop_time`` [s]; ``step``
+    control period [s]; ``profile`` the joystick; ``targets`` extra
+    scenario values (e.g. rail positions) for checks and summaries.
+    """
+
+    name: str
+    q0: tuple[float, float, float]
+    profile: Profile
+    s_max: tuple[float, float, float] = OPERATOR_S_MAX
+    payload: float = DEFAULT.m3
+    stop_time: float = 0.25
+    step: float = STEP
+    h_int: float = STEP
+    targets: dict[str, float] = field(default_factory=dict)
+
+    def with_changes(self, **changes: Any) -> "Scenario":
+        return replace(self, **changes)
+
+
+def _ramp_profile(mode: int, ramp: float, alpha: float, knob: float, stop_time: float) -> Profile:
+    rows = [(0.0, mode, 0.0, knob), (ramp, mode, alpha, knob)]
+    if stop_time > ramp:
+        rows.append((stop_time, mode, alpha, knob))
+    return Profile.from_rows(rows, source=f"<mode {mode} ramp>")
+
+
+def _single(name: str, mode: int, s_max_default: float, q0=LIFT_Q0, payload=DEFAULT.m3,
+            s_max: float | None = None, step=STEP, stop_time=0.25, ramp=0.2, alpha=1.0,
+            knob=1.0, h_int: float | None = None) -> Scenario:
+    speeds = list(OPERATOR_S_MAX)
+    if mode:
+        speeds[mode - 1] = s_max_default if s_max is None else float(s_max)
+    q0 = tuple(float(v) for v in q0)
+    check_joint_limits(q0, DEFAULT)
+    return Scenario(name, q0, _ramp_profile(mode, ramp, alpha, knob, stop_time), tuple(speeds),
+                    float(payload), float(stop_time), float(step),
+                    float(step if h_int is None else h_int))
+
+
+def _ramp_builder(name: str, mode: int, s_max_default: float, stop_time: float, doc: str):
+    builder = partial(_single, name, mode, s_max_default, stop_time=stop_time)
+    builder.__doc__ = doc
+    return builder
+
+
+#: Mode 0 at the lift start pose: keep the pose.
+hold = _ramp_builder("hold", 0, 0.0, 0.5, "Mode 0: keep the pose (parameters as lift).")
+#: The paper's Lift: s_max = 3 m/s; alpha 0 -> 1 over 0.2 s, then held; 0.25 s.
+lift = _ramp_builder("lift", 3, 3.0, 0.25, "The paper's Section 6 Lift.")
+#: Slide at s_max = 3 rad/s with the lift stick profile; nominal saturates.
+slide = _ramp_builder("slide", 2, 3.0, 0.25, "Slide with the lift stick profile.")
+#: Move at s_max = 1.5 m/s with the lift stick profile; nominal saturates.
+move = _ramp_builder("move", 1, 1.5, 0.25, "Move with the lift stick profile.")
+
+
+def _stroke(t: float, mode: int, distance: float, speed: float, ramp: float, pause: float,
+            rows: list) -> float:
+    """Append a stick stroke (trapezoid) that travels ``distance`` along s at top ``speed``."""
+    alpha = math.copysign(1.0, distance) if distance else 0.0
+    hold_time = abs(distance) / speed - ramp     # area of the trapezoid = speed * (ramp + hold)
+    if hold_time < 0:
+        # short stroke: a triangle of lower height
+        alpha *= abs(distance) / (speed * ramp)
+        hold_time = 0.0
+    rows += [(t, mode, 0.0, 1.0), (t + ramp, mode, alpha, 1.0),
+             (t + ramp + hold_time, mode, alpha, 1.0), (t + 2 * ramp + hold_time, mode, 0.0, 1.0)]
+    return t + 2 * ramp + hold_time + pause
+
+
+def install(q0=INSTALL_Q0, payload=DEFAULT.m3, s_max=OPERATOR_S_MAX, step=STEP,
+            rail_x=INSTALL_RAIL_X, seat_y=INSTALL_SEAT_Y, ramp=INSTALL_RAMP,
+            pause=INSTALL_PAUSE, stop_time: float | None = None,
+            h_int: float | None = None) -> Scenario:
+    """Fig. 5: Move under the top rail, Slide in until vertical, Lift into the bottom rail.
+
+    The stick profile is computed from the start pose and the rail
+    positions, so that at speeds where no drive saturates the primitives
+    travel exactly: Move by rail_x - x0, Slide by -theta0, Lift to seat_y.
+    """
+    q0 = tuple(float(v) for v in q0)
+    check_joint_limits(q0, DEFAULT)
+    s_max = tuple(float(v) for v in s_max)
+    x0, y0, th0 = forward(q0, DEFAULT)
+    y_slid = y0 + 2 * DEFAULT.delta_y * (1.0 - math.cos(th0))
+    rows: list = [(0.0, 1, 0.0, 1.0)]
+    t = pause / 2
+    t = _stroke(t, 1, rail_x - x0, s_max[0], ramp, pause, rows)
+    t = _stroke(t, 2, -th0, s_max[1], ramp, pause, rows)
+    t = _stroke(t, 3, seat_y - y_slid, s_max[2], ramp, pause, rows)
+    rows.append((t, 0, 0.0, 1.0))
+    # drop duplicate instants: a stroke starts where the previous pause row left off
+    clean = []
+    for r in rows:
+        if clean and r[0] <= clean[-1][0]:
+            continue
+        clean.append(r)
+    profile = Profile.from_rows(clean, source="<install>")
+    stop = t + pause if stop_time is None else float(stop_time)
+    targets = {"rail_x": float(rail_x), "seat_y": float(seat_y), "theta": 0.0,
+               "slide_y": y_slid}
+    return Scenario("install", q0, profile, s_max, float(payload), stop, float(step),
+                    float(step if h_int is None else h_int), targets)
+
+
+#: Scenario builders by name; each takes the scenario's parameters as keywords.
+BUILDERS: dict[str, Callable[..., Scenario]] = {
+    "hold": hold, "lift": lift, "slide": slide, "move": move, "install": install}
+#: Scenario ids of the joystick FMU (0 = the profile in profile_file).
+SCENARIO_IDS = {1: "lift", 2: "slide", 3: "move", 4: "install"}
+#: The scenario a bare run means.
+DEFAULT_SCENARIO = "install"
+
+
+def get(name: str, **params: Any) -> Scenario:
+    """The scenario ``name`` with its parameters changed by ``params``."""
+    try:
+        builder = BUILDERS[name]
+    except KeyError:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(BUILDERS)}") from None
+    allowed = [k for k in inspect.signature(builder).parameters]
+    unknown = [k for k in params if k not in allowed]
+    if unknown:
+        raise ValueError(f"scenario {name!r} has no parameter(s) {', '.join(unknown)}; "
+                         f"known: {', '.join(allowed)}")
+    return builder(**params)
