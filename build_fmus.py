@@ -1,0 +1,609 @@
+"""Build WallMo's three FMUs and the SSP, deterministically and incrementally.
+
+    python build_fmus.py [--out build] [--force]
+    python build_fmus.py --embed-profile my.csv build/WallMoJoystick-my.fmu
+
+Outputs in ``build/``: WallMoPlant.fmu, WallMoController.fmu, WallMoJoystick.fmu
+and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv).
+
+* Each FMU bundles a copy of the plain-numpy core (``src/wallmo`` without
+  ``cli.py`` and the ``cosim``/``system`` subpackages) in
+  ``resources/_wallmo_core``; the slaves import it under a private name.
+* Deterministic: zip entries sorted with fixed timestamps, the GUID derived
+  from a hash of the inputs, no generation date.  An artefact is rebuilt only
+  when the hash of its inputs (stored in ``build/.wallmo_build.json``) changes.
+* ``ssp/SystemStructure.ssd`` and ``ssp/<scenario>.ssv`` are generated from
+  the slaves' variable tables and ``wallmo.scenarios`` (the one source of
+  every number) and rewritten only when their content changes.
+* fmpy's master ignores the SSD's ParameterBindings and turns Boolean .ssv
+  strings into True: :func:`fmpy_parameter_set` builds the typed parameter
+  set it needs, from :func:`scenario_values` or :func:`read_ssv`.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+import importlib.util
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Any, Iterable
+
+ROOT = Path(__file__).resolve().parent
+CORE_SRC = ROOT / "src" / "wallmo"
+SSP_SRC = ROOT / "ssp"
+
+#: Model name -> slave script.
+SLAVES = {
+    "WallMoPlant": ROOT / "fmus" / "plant" / "wallmo_plant.py",
+    "WallMoController": ROOT / "fmus" / "controller" / "wallmo_controller.py",
+    "WallMoJoystick": ROOT / "fmus" / "joystick" / "wallmo_joystick.py",
+}
+#: SSP component name -> model name (the order is the SSD's and fmpy's stepping order).
+COMPONENTS = {"plant": "WallMoPlant", "controller": "WallMoController", "joystick": "WallMoJoystick"}
+#: Scenarios that get a .ssv parameter set.
+SSV_SCENARIOS = ("lift", "slide", "move", "install")
+SSP_NAME = "WallMo.ssp"
+SSD_NAME = "SystemStructure.ssd"
+CORE_DIR = "_wallmo_core"          # must equal CORE_DIR in the slaves
+PROFILE_NAME = "default_profile.csv"  # must equal DEFAULT_PROFILE in the joystick slave
+STATE_FILE = ".wallmo_build.json"
+
+#: Core files and folders never bundled: they import fmpy or other host-only packages.
+CORE_SKIP_FILES = {"cli.py"}
+CORE_SKIP_DIRS = {"cosim", "system", "__pycache__"}
+#: Imports a bundled core file may not make (the FMU process has only numpy).
+FORBIDDEN_IMPORTS = re.compile(r"^\s*(?:import|from)\s+(fmpy|pythonfmu|libcosimpy|matplotlib|lxml)\b", re.M)
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+    "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+}
+#: SI base-unit exponents of every unit the slaves declare (FMI UnitDefinitions).
+UNITS = {
+    "s": {"s": 1}, "m": {"m": 1}, "rad": {"rad": 1}, "kg": {"kg": 1},
+    "m/s": {"m": 1, "s": -1}, "rad/s": {"rad": 1, "s": -1}, "1/s": {"s": -1},
+    "N": {"kg": 1, "m": 1, "s": -2}, "N.m": {"kg": 1, "m": 2, "s": -2},
+}
+
+
+# -- private imports -----------------------------------------------------------
+
+def _import_private(name: str, path: Path, package_dir: Path | None = None):
+    """Import ``path`` as module ``name`` (a package if ``package_dir``), bypassing sys.path."""
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(
+        name, path, submodule_search_locations=None if package_dir is None else [str(package_dir)])
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(name, None)
+        raise
+    return module
+
+
+def core_files(core_src: Path = CORE_SRC) -> list[tuple[str, bytes]]:
+    """(relative path, bytes) of the core modules to bundle, sorted.
+
+    Raises ValueError if a bundled file imports a host-only package.
+    """
+    out = []
+    for path in sorted(core_src.rglob("*.py")):
+        rel = path.relative_to(core_src)
+        if rel.name in CORE_SKIP_FILES or any(part in CORE_SKIP_DIRS for part in rel.parts[:-1]):
+            continue
+        data = path.read_bytes()
+        m = FORBIDDEN_IMPORTS.search(data.decode("utf-8"))
+        if m:
+            raise ValueError(f"{path}: the bundled core may only use numpy, but it imports {m.group(1)}")
+        out.append((rel.as_posix(), data))
+    if not any(rel == "__init__.py" for rel, _ in out):
+        raise ValueError(f"{core_src} has no __init__.py")
+    return out
+
+
+def _digest(chunks: Iterable[bytes]) -> str:
+    h = hashlib.sha256()
+    for c in chunks:
+        h.update(len(c).to_bytes(8, "little"))
+        h.update(c)
+    return h.hexdigest()
+
+
+def core_bundle_id(core_src: Path = CORE_SRC) -> str:
+    """Short hash of the bundled core's files (part of its private module name)."""
+    return _digest(x for rel, data in core_files(core_src) for x in (rel.encode(), data))[:16]
+
+
+def load_core(core_src: Path = CORE_SRC):
+    """The core at ``core_src`` imported privately (so the host's ``wallmo`` is untouched)."""
+    name = f"_wallmo_core_build_{core_bundle_id(core_src)}"
+    core = _import_private(name, core_src / "__init__.py", core_src)
+    for rel, _ in core_files(core_src):
+        if "/" not in rel and rel != "__init__.py":
+            importlib.import_module(f"{name}.{rel[:-3]}")
+    return core
+
+
+def load_slave(model: str):
+    """The slave module of ``model`` imported privately (needs pythonfmu, not the core)."""
+    path = SLAVES[model]
+    tag = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    return _import_private(f"_wallmo_slave_{path.stem}_{tag}", path)
+
+
+def variables(model: str, core=None) -> tuple:
+    """The slave's variable table (name, type, causality, description, unit, min, max)."""
+    return load_slave(model).variables(core if core is not None else load_core())
+
+
+# -- deterministic zips --------------------------------------------------------
+
+def write_zip(path: Path, entries: dict[str, bytes]) -> None:
+    """Write ``entries`` (arcname -> bytes) sorted, with fixed timestamps and modes."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with zipfile.ZipFile(tmp, "w") as zf:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.endswith((".so", ".dll", ".dylib")) else 0o644) << 16
+            info.create_system = 3
+            zf.writestr(info, entries[name], compresslevel=9)
+    os.replace(tmp, path)
+
+
+def read_zip(path: Path) -> dict[str, bytes]:
+    with zipfile.ZipFile(path) as zf:
+        return {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
+
+
+def file_sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+# -- modelDescription post-processing ------------------------------------------
+
+def postprocess_model_description(xml: bytes, guid: str, table: tuple) -> bytes:
+    """Set a stable GUID, drop the generation date, add units/min/max from the slave's table."""
+    from lxml import etree
+
+    root = etree.fromstring(xml, etree.XMLParser(remove_blank_text=True))
+    root.set("guid", guid)
+    root.attrib.pop("generationDateAndTime", None)
+    by_name = {v.name: v for v in table}
+    used_units = set()
+    for sv in root.iter("ScalarVariable"):
+        v = by_name.get(sv.get("name"))
+        if v is None:
+            raise ValueError(f"{root.get('modelName')}: variable {sv.get('name')} is not in the table")
+        elem = sv[0]
+        if v.unit is not None and elem.tag == "Real":
+            if v.unit not in UNITS:
+                raise ValueError(f"{v.name}: unit {v.unit!r} has no entry in build_fmus.UNITS")
+            elem.set("unit", v.unit)
+            used_units.add(v.unit)
+        if elem.tag in ("Real", "Integer"):
+            fmt = repr if elem.tag == "Real" else (lambda x: str(int(x)))
+            if v.min is not None:
+                elem.set("min", fmt(float(v.min) if elem.tag == "Real" else v.min))
+            if v.max is not None:
+                elem.set("max", fmt(float(v.max) if elem.tag == "Real" else v.max))
+    if used_units:
+        ud = etree.Element("UnitDefinitions")
+        for name in sorted(used_units):
+            u = etree.SubElement(ud, "Unit", name=name)
+            etree.SubElement(u, "BaseUnit", {k: str(e) for k, e in sorted(UNITS[name].items())})
+        root.find("CoSimulation").addnext(ud)
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+# -- build state ---------------------------------------------------------------
+
+def _load_state(out_dir: Path) -> dict:
+    try:
+        return json.loads((out_dir / STATE_FILE).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _save_state(out_dir: Path, state: dict) -> None:
+    (out_dir / STATE_FILE).write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+
+
+def _up_to_date(state: dict, path: Path, inputs: str) -> bool:
+    entry = state.get(path.name)
+    return (entry is not None and entry.get("inputs") == inputs and path.is_file()
+            and entry.get("sha256") == file_sha256(path))
+
+
+# -- FMUs ----------------------------------------------------------------------
+
+def _pythonfmu_version() -> str:
+    import pythonfmu
+    return pythonfmu.__version__
+
+
+def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
+    """Hash of everything an FMU is built from."""
+    chunks = [model.encode(), SLAVES[model].read_bytes(), Path(__file__).read_bytes(),
+              _pythonfmu_version().encode()]
+    for rel, data in core_files(core_src):
+        chunks += [rel.encode(), data]
+    return _digest(chunks)
+
+
+def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
+              core_src: Path = CORE_SRC, _state: dict | None = None) -> Path:
+    """Build ``out_dir/<model>.fmu`` unless it is up to date; return its path."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    dest = out_dir / f"{model}.fmu"
+    state = _load_state(out_dir) if _state is None else _state
+    inputs = fmu_inputs_hash(model, core_src)
+    if not force and _up_to_date(state, dest, inputs):
+        return dest
+    with tempfile.TemporaryDirectory(prefix="wallmo_fmu_") as tmp:
+        tmp = Path(tmp)
+        core_dir = tmp / "stage" / CORE_DIR
+        for rel, data in core_files(core_src):
+            (core_dir / rel).parent.mkdir(parents=True, exist_ok=True)
+            (core_dir / rel).write_bytes(data)
+        (core_dir / "BUNDLE_ID").write_text(core_bundle_id(core_src) + "\n")
+        raw = tmp / f"{model}.fmu"
+        # pythonfmu's builder imports the script by module name and edits sys.path:
+        # run it in a fresh interpreter so repeated builds never see a stale module.
+        code = ("import sys; from pythonfmu import FmuBuilder; "
+                "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
+                "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
+        proc = subprocess.run([sys.executable, "-c", code, str(SLAVES[model]), str(raw), str(core_dir)],
+                              cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0 or not raw.is_file():
+            raise RuntimeError(f"pythonfmu failed to build {model}:\n{proc.stdout}\n{proc.stderr}")
+        entries = {k: v for k, v in read_zip(raw).items() if "__pycache__" not in k}
+    guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"urn:wallmo:{model}:{inputs}"))
+    entries["modelDescription.xml"] = postprocess_model_description(
+        entries["modelDescription.xml"], guid, variables(model, load_core(core_src)))
+    write_zip(dest, entries)
+    state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
+    if _state is None:
+        _save_state(out_dir, state)
+    return dest
+
+
+def embed_profile(joystick_fmu: Path | str, csv_path: Path | str, out_fmu: Path | str) -> Path:
+    """Copy the joystick FMU with ``csv_path`` embedded as its default profile.
+
+    The copy's ``scenario`` parameter defaults to 0, so a bare run (and fmpy,
+    which cannot set the String profile_file) plays the embedded CSV.  The CSV
+    is validated first (ValueError names file and line).
+    """
+    csv_path, out_fmu = Path(csv_path), Path(out_fmu)
+    load_core().joystick.Profile.from_csv(csv_path)
+    csv = csv_path.read_bytes()
+    entries = read_zip(Path(joystick_fmu))
+    from lxml import etree
+
+    root = etree.fromstring(entries["modelDescription.xml"], etree.XMLParser(remove_blank_text=True))
+    sv = root.find("ModelVariables/ScalarVariable[@name='scenario']")
+    if sv is None:
+        raise ValueError(f"{joystick_fmu} is not a WallMoJoystick FMU (no 'scenario' variable)")
+    sv[0].set("start", "0")
+    root.set("guid", str(uuid.uuid5(uuid.NAMESPACE_URL,
+                                    f"urn:wallmo:embedded:{root.get('guid')}:{hashlib.sha256(csv).hexdigest()}")))
+    entries["modelDescription.xml"] = etree.tostring(root, pretty_print=True, xml_declaration=True,
+                                                     encoding="UTF-8")
+    entries[f"resources/{PROFILE_NAME}"] = csv
+    write_zip(out_fmu, entries)
+    return out_fmu
+
+
+# -- parameter values ----------------------------------------------------------
+
+def scenario_values(name: str, core=None, **params: Any) -> dict[str, Any]:
+    """Typed SSP parameter values ('component.variable' -> value) of a scenario.
+
+    ``params`` are the scenario builder's keywords (see wallmo.scenarios.get).
+    The controller strategy is not part of a scenario: set 'controller.strategy'.
+    """
+    core = core if core is not None else load_core()
+    sc = core.scenarios.get(name, **params)
+    ids = {v: k for k, v in core.scenarios.SCENARIO_IDS.items()}
+    values: dict[str, Any] = {f"plant.q{i + 1}_0": float(sc.q0[i]) for i in range(3)}
+    values["plant.payload"] = float(sc.payload)
+    values["plant.h_int"] = float(sc.h_int)
+    for key, v in zip(("move", "slide", "lift"), sc.s_max):
+        values[f"controller.s_max_{key}"] = float(v)
+    if name in ids and not params:
+        values["joystick.scenario"] = ids[name]
+    return values
+
+
+def _ssv_value_element(value: Any) -> tuple[str, str]:
+    if isinstance(value, bool):
+        return "Boolean", "true" if value else "false"
+    if isinstance(value, int):
+        return "Integer", str(value)
+    if isinstance(value, float):
+        return "Real", repr(value)
+    if isinstance(value, str):
+        return "String", value
+    raise TypeError(f"unsupported parameter value {value!r}")
+
+
+def ssv_text(name: str, values: dict[str, Any]) -> bytes:
+    """An SSP 1.0 parameter set (.ssv) holding ``values``."""
+    from lxml import etree
+
+    root = etree.Element(f"{{{NS['ssv']}}}ParameterSet", nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
+                         version="1.0", name=name)
+    params = etree.SubElement(root, f"{{{NS['ssv']}}}Parameters")
+    for key, value in values.items():
+        p = etree.SubElement(params, f"{{{NS['ssv']}}}Parameter", name=key)
+        kind, text = _ssv_value_element(value)
+        etree.SubElement(p, f"{{{NS['ssv']}}}{kind}", value=text)
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def read_ssv(path: Path | str) -> dict[str, Any]:
+    """Typed values of an .ssv file ('component.variable' -> float/int/bool/str)."""
+    from lxml import etree
+
+    out: dict[str, Any] = {}
+    root = etree.parse(str(path)).getroot()
+    for p in root.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        elem = p[0]
+        kind, text = etree.QName(elem).localname, elem.get("value")
+        if kind == "Real":
+            out[p.get("name")] = float(text)
+        elif kind == "Integer":
+            out[p.get("name")] = int(text)
+        elif kind == "Boolean":
+            if text not in ("true", "false", "1", "0"):
+                raise ValueError(f"{path}: {p.get('name')}: Boolean value {text!r} is not true/false")
+            out[p.get("name")] = text in ("true", "1")
+        elif kind == "String":
+            out[p.get("name")] = text
+        else:
+            raise ValueError(f"{path}: {p.get('name')}: unsupported parameter type {kind}")
+    return out
+
+
+def fmpy_parameter_set(values: dict[str, Any]):
+    """The ``parameter_set`` argument of fmpy.ssp.simulation.simulate_ssp, with typed values.
+
+    fmpy matches each name's 'component.' prefix and converts with float/int/
+    (value != 0.0); it cannot set Strings, so they are refused here.
+    """
+    from fmpy.ssp.ssd import Parameter, ParameterSet
+
+    params = []
+    for name, value in values.items():
+        if isinstance(value, str):
+            raise ValueError(f"{name}: fmpy's SSP master cannot set String parameters; "
+                             "embed the profile with embed_profile() instead")
+        kind, _ = _ssv_value_element(value)
+        params.append(Parameter(name=name, type=kind, value=value))
+    return ParameterSet(name="wallmo", parameters=params)
+
+
+# -- SSD -----------------------------------------------------------------------
+
+def connections(tables: dict[str, tuple]) -> list[tuple[str, str, str, str]]:
+    """(start component, output, end component, input): each input wired to the same-named output.
+
+    Raises ValueError if an input has no such output, or more than one.
+    """
+    out = []
+    for comp, table in tables.items():
+        for v in table:
+            if v.causality != "input":
+                continue
+            sources = [(c, w) for c, t in tables.items() if c != comp
+                       for w in t if w.causality == "output" and w.name == v.name]
+            if len(sources) != 1:
+                raise ValueError(f"input {comp}.{v.name} has {len(sources)} same-named outputs")
+            (src, w), = sources
+            if w.type != v.type:
+                raise ValueError(f"{src}.{w.name} ({w.type}) -> {comp}.{v.name} ({v.type}): types differ")
+            out.append((src, v.name, comp, v.name))
+    return out
+
+
+def ssd_text(core=None) -> bytes:
+    """SystemStructure.ssd (SSP 1.0) generated from the slaves' tables and the install scenario."""
+    from lxml import etree
+
+    core = core if core is not None else load_core()
+    install = core.scenarios.get("install")
+    tables = {comp: variables(model, core) for comp, model in COMPONENTS.items()}
+    ssd, ssc = f"{{{NS['ssd']}}}", f"{{{NS['ssc']}}}"
+    root = etree.Element(ssd + "SystemStructureDescription", nsmap=NS, version="1.0", name="WallMo")
+    system = etree.SubElement(root, ssd + "System", name="WallMo",
+                              description="WallMo glass-panel mounting robot: joystick -> controller -> plant")
+    pb = etree.SubElement(etree.SubElement(system, ssd + "ParameterBindings"), ssd + "ParameterBinding",
+                          source="resources/install.ssv")
+    pb.set("type", "application/x-ssp-parameter-set")
+    elements = etree.SubElement(system, ssd + "Elements")
+    for comp, model in COMPONENTS.items():
+        c = etree.SubElement(elements, ssd + "Component", name=comp,
+                             type="application/x-fmu-sharedlibrary", source=f"resources/{model}.fmu")
+        conns = etree.SubElement(c, ssd + "Connectors")
+        for v in tables[comp]:
+            if v.causality in ("input", "output"):
+                k = etree.SubElement(conns, ssd + "Connector", name=v.name, kind=v.causality)
+                etree.SubElement(k, ssc + v.type)
+    conns = etree.SubElement(system, ssd + "Connections")
+    for a, av, b, bv in connections(tables):
+        etree.SubElement(conns, ssd + "Connection", startElement=a, startConnector=av,
+                         endElement=b, endConnector=bv)
+    de = etree.SubElement(root, ssd + "DefaultExperiment", startTime="0.0", stopTime=repr(float(install.stop_time)))
+    ann = etree.SubElement(etree.SubElement(de, ssd + "Annotations"), ssc + "Annotation",
+                           type="com.opensimulationplatform")
+    algo = etree.SubElement(ann, f"{{{NS['osp']}}}Algorithm")
+    etree.SubElement(algo, f"{{{NS['osp']}}}FixedStepAlgorithm", baseStepSize=repr(float(install.step)))
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def ssp_sources(core=None) -> dict[str, bytes]:
+    """File name -> content of everything in ssp/ (the SSD and one .ssv per scenario)."""
+    core = core if core is not None else load_core()
+    out = {SSD_NAME: ssd_text(core)}
+    for name in SSV_SCENARIOS:
+        out[f"{name}.ssv"] = ssv_text(name, scenario_values(name, core))
+    return out
+
+
+def sync_ssp_sources(ssp_dir: Path | str = SSP_SRC, core=None) -> list[Path]:
+    """Regenerate ssp/ from the core and the slaves; write only files whose content changed."""
+    ssp_dir = Path(ssp_dir)
+    ssp_dir.mkdir(parents=True, exist_ok=True)
+    changed = []
+    for name, data in ssp_sources(core).items():
+        path = ssp_dir / name
+        if not path.is_file() or path.read_bytes() != data:
+            path.write_bytes(data)
+            changed.append(path)
+    return changed
+
+
+def validate_ssd(ssd: bytes) -> list[str]:
+    """Problems of an SSD against fmpy's SSP 1.0 XSD (empty if valid)."""
+    import fmpy.ssp
+    from lxml import etree
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"))
+    doc = etree.fromstring(ssd)
+    if schema.validate(doc):
+        return []
+    return [f"line {e.line}: {e.message}" for e in schema.error_log]
+
+
+def check_ssp(ssp: Path | str) -> list[str]:
+    """Problems of a packed SSP: XSD validity, and every connector and connection end
+    existing in its FMU with matching type and causality (fmpy silently wires a
+    dangling connection to a wrong source).  Empty if all is well.
+    """
+    from lxml import etree
+    from fmpy import read_model_description
+
+    problems = []
+    with zipfile.ZipFile(ssp) as zf:
+        ssd = zf.read(SSD_NAME)
+        problems += validate_ssd(ssd)
+        root = etree.fromstring(ssd)
+        models = {}
+        with tempfile.TemporaryDirectory() as tmp:
+            for comp in root.iterfind(".//ssd:Elements/ssd:Component", NS):
+                name, source = comp.get("name"), comp.get("source")
+                if source not in zf.namelist():
+                    problems.append(f"component {name}: {source} is not in the SSP")
+                    continue
+                path = Path(tmp) / Path(source).name
+                path.write_bytes(zf.read(source))
+                md = read_model_description(str(path), validate=False)
+                models[name] = {v.name: v for v in md.modelVariables}
+                for k in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
+                    v = models[name].get(k.get("name"))
+                    kind = etree.QName(k[0]).localname if len(k) else None
+                    if v is None:
+                        problems.append(f"connector {name}.{k.get('name')}: no such variable in {source}")
+                    elif v.causality != k.get("kind") or v.type != kind:
+                        problems.append(f"connector {name}.{k.get('name')}: SSD says {k.get('kind')} {kind}, "
+                                        f"FMU says {v.causality} {v.type}")
+    declared = {(c.get("name"), k.get("name")): k.get("kind")
+                for c in root.iterfind(".//ssd:Elements/ssd:Component", NS)
+                for k in c.iterfind("ssd:Connectors/ssd:Connector", NS)}
+    fed = {}
+    for c in root.iterfind(".//ssd:Connections/ssd:Connection", NS):
+        a = (c.get("startElement"), c.get("startConnector"))
+        b = (c.get("endElement"), c.get("endConnector"))
+        if None in a or None in b:
+            problems.append(f"connection {a} -> {b}: both ends need an element (libcosim requires it)")
+            continue
+        for end, want in ((a, "output"), (b, "input")):
+            if declared.get(end) != want:
+                problems.append(f"connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: {end[0]}.{end[1]} "
+                                f"is not a declared {want} connector")
+        va, vb = models.get(a[0], {}).get(a[1]), models.get(b[0], {}).get(b[1])
+        if va is not None and vb is not None and va.type != vb.type:
+            problems.append(f"connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: {va.type} -> {vb.type}")
+        fed[b] = fed.get(b, 0) + 1
+    for end, kind in sorted(declared.items()):
+        if kind == "input" and fed.get(end, 0) != 1:
+            problems.append(f"input {end[0]}.{end[1]} is fed by {fed.get(end, 0)} connections (need 1)")
+    return problems
+
+
+def pack_ssp(fmus: dict[str, Path], out: Path, ssp_dir: Path = SSP_SRC) -> Path:
+    """Write the SSP archive from ssp/ and the built FMUs (model name -> path)."""
+    entries = {SSD_NAME: (ssp_dir / SSD_NAME).read_bytes()}
+    for model, path in fmus.items():
+        entries[f"resources/{model}.fmu"] = Path(path).read_bytes()
+    for name in SSV_SCENARIOS:
+        entries[f"resources/{name}.ssv"] = (ssp_dir / f"{name}.ssv").read_bytes()
+    write_zip(out, entries)
+    return out
+
+
+# -- everything ----------------------------------------------------------------
+
+def build_all(out_dir: Path | str = "build", force: bool = False) -> dict[str, Path]:
+    """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
+    if relative); rebuild only what changed.  Returns {model name or 'ssp': path}.
+    """
+    out_dir = Path(out_dir)
+    if not out_dir.is_absolute():
+        out_dir = ROOT / out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    state = _load_state(out_dir)
+    paths = {model: build_fmu(model, out_dir, force, _state=state) for model in SLAVES}
+    sync_ssp_sources()
+    ssp = out_dir / SSP_NAME
+    inputs = _digest([Path(__file__).read_bytes()]
+                     + [(SSP_SRC / n).read_bytes() for n in sorted(ssp_sources())]
+                     + [state[p.name]["sha256"].encode() for p in paths.values()])
+    if force or not _up_to_date(state, ssp, inputs):
+        pack_ssp(paths, ssp)
+        problems = check_ssp(ssp)
+        if problems:
+            raise RuntimeError(f"{ssp} is inconsistent:\n  " + "\n  ".join(problems))
+        state[ssp.name] = {"inputs": inputs, "sha256": file_sha256(ssp)}
+    _save_state(out_dir, state)
+    paths["ssp"] = ssp
+    return paths
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="build", help="output folder (default: build/)")
+    ap.add_argument("--force", action="store_true", help="rebuild everything")
+    ap.add_argument("--embed-profile", nargs=2, metavar=("CSV", "OUT_FMU"),
+                    help="also write a joystick FMU copy playing CSV by default")
+    args = ap.parse_args(argv)
+    try:
+        paths = build_all(args.out, args.force)
+        for p in paths.values():
+            print(p)
+        if args.embed_profile:
+            print(embed_profile(paths["WallMoJoystick"], *args.embed_profile))
+    except (ValueError, RuntimeError) as e:
+        print(f"build_fmus: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
