@@ -1,0 +1,121 @@
+"""Controller: nominal reference generation, operational-space law, the paper's eqs. 6-10."""
+import math
+
+import numpy as np
+import pytest
+
+from wallmo.controller import Controller, strategy_name
+from wallmo.kinematics import forward, solve_jacobian
+from wallmo.plant import Plant
+from wallmo.scenarios import LIFT_Q0
+from wallmo.simulation import simulate
+
+ZERO = (0.0, 0.0, 0.0)
+NOSAT = (False, False, False)
+
+
+def stepped(ctrl, mode, alpha, q=LIFT_Q0, qd=ZERO, tau=ZERO, sat=NOSAT, n=1, h=1e-3):
+    for _ in range(n):
+        ctrl.step(0.0, h, mode, alpha, 1.0, q, qd, tau, sat)
+    return ctrl
+
+
+def test_first_step_and_invalid_states_hold():
+    ctrl = Controller("nominal", s_max=(1, 1, 1))
+    stepped(ctrl, 3, 1.0)            # first step: ignored, whatever the inputs
+    assert ctrl.qd_ref == ZERO and not ctrl.started
+    stepped(ctrl, 0, 0.0, q=ZERO)    # fmpy's 0.0 inputs: not a plant state
+    assert ctrl.qd_ref == ZERO and not ctrl.started
+    stepped(ctrl, 3, 0.5)
+    assert ctrl.started and ctrl.qd_ref != ZERO
+
+
+def test_nominal_lift_reference_and_operational_space_law():
+    ctrl = Controller("nominal", s_max=(1.0, 1.0, 2.0))
+    stepped(ctrl, 3, 0.0)            # first step ignored
+    stepped(ctrl, 3, 0.5, n=10)
+    xe0 = forward(LIFT_Q0)
+    assert ctrl.s == pytest.approx(10 * 1e-3 * 0.5 * 2.0)
+    assert ctrl.s_dot == pytest.approx(1.0)
+    assert (ctrl.x_ref, ctrl.y_ref, ctrl.theta_ref) == pytest.approx((xe0[0], xe0[1] + ctrl.s, xe0[2]))
+    # qd_ref = J^-1 (xd_ref + P (x_ref - K(q))) with the arm still at q0
+    v = (0.0 + 0.5 * 0.0, 1.0 + 0.5 * ctrl.s, 0.0)
+    assert ctrl.qd_ref == pytest.approx(solve_jacobian(LIFT_Q0, v), rel=1e-12)
+
+
+def test_mode_change_latches_a_new_start_pose():
+    ctrl = Controller("nominal", s_max=(1.0, 1.0, 1.0))
+    stepped(ctrl, 3, 0.0)
+    stepped(ctrl, 3, 1.0, n=5)
+    q_new = (1.0, 0.9, 0.6)
+    stepped(ctrl, 1, 0.0, q=q_new)
+    assert ctrl.s == 0.0 and ctrl.xe0 == forward(q_new)
+
+
+def test_hold_tracks_the_latched_pose():
+    r = simulate("hold", "nominal")
+    for f in ("x", "y", "theta"):
+        assert np.max(np.abs(r[f] - r[f][0])) < 1e-12
+
+
+def test_strategy_names_and_ids():
+    assert strategy_name(0) == "nominal" and strategy_name("paper") == "paper"
+    with pytest.raises(ValueError, match="unknown strategy"):
+        strategy_name(7)
+    with pytest.raises(ValueError, match="unknown strategy"):
+        strategy_name(True)
+
+
+def test_paper_leader_is_the_slowest_saturated_joint_and_mirrors_for_negative_alpha():
+    """Synthetic measurement: q1 saturated and moving slower along the path than the stick."""
+    for alpha in (1.0, -1.0):
+        ctrl = Controller("paper", s_max=(1.0, 1.0, 1.0))
+        stepped(ctrl, 3, 0.0)
+        stepped(ctrl, 3, 0.0)          # latch x_e0 at LIFT_Q0
+        # joint 1 moving at 10 % of the stick's demand along the path, in the stick's direction
+        rates = solve_jacobian(LIFT_Q0, (0.0, 1.0, 0.0))
+        qd = tuple(0.1 * alpha * r for r in rates)
+        stepped(ctrl, 3, alpha, qd=qd, sat=(True, False, False))
+        assert ctrl.lead == 1
+        assert ctrl.s_dot == pytest.approx(0.1 * alpha, rel=1e-9)
+        # the leader is asked for the stick's speed, which it cannot reach
+        assert abs(ctrl.qd_ref[0]) > 5 * abs(qd[0])
+        # a saturated joint moving faster than the stick does not lead
+        stepped(ctrl, 3, alpha, qd=tuple(3 * alpha * r for r in rates), sat=(True, False, False))
+        assert ctrl.lead == 0
+
+
+def test_unsaturated_lift_nominal_and_paper_agree_and_track():
+    nom = simulate("lift", "nominal", s_max=1.5)
+    pap = simulate("lift", "paper", s_max=1.5)
+    assert not any(nom[f].any() for f in ("sat1", "sat2", "sat3"))
+    for f in ("q1", "q2", "q3", "x", "y", "theta", "s"):
+        assert np.max(np.abs(nom[f] - pap[f])) <= 1e-9
+    assert np.max(np.abs(nom["x"] - nom["x"][0])) <= 0.5e-3
+
+
+def test_saturating_lift_nominal_leaves_the_path_fig9():
+    nom = simulate("lift", "nominal")
+    assert nom["sat1"].any()
+    assert np.max(np.abs(nom["x"] - nom["x"][0])) >= 10e-3
+
+
+def lift_figures(r, distance=0.3):
+    ex = float(np.max(np.abs(r["x"] - r["x"][0])))
+    eth = float(np.max(np.abs(r["theta"] - r["theta"][0])))
+    reached = np.nonzero(r["y"] >= r["y"][0] + distance)[0]
+    t_reach = float(r["time"][reached[0]]) if len(reached) else math.inf
+    switches = int(np.count_nonzero(np.diff(r["lead"])))
+    return ex, eth, t_reach, switches
+
+
+def test_saturating_lift_paper_strategy_numbers():
+    """Measured (see docs/core.md): the paper's law holds x within ~1.9 mm, slower than nominal
+    would have been, close to the torque-limited optimum of 0.2318 s."""
+    pap = lift_figures(simulate("lift", "paper"))
+    nom = lift_figures(simulate("lift", "nominal"))
+    ex, eth, t_reach, switches = pap
+    print(f"paper lift 3 m/s: max|x-x0| {ex * 1e3:.3f} mm, max|theta-theta0| {eth * 1e3:.3f} mrad, "
+          f"t(y0+0.3 m) {t_reach:.4f} s = {t_reach / 0.2318:.3f} x 0.2318 s, {switches} leader switches")
+    assert ex < nom[0] / 10
+    assert 0.2318 <= t_reach < 1.05 * 0.2318

@@ -1,0 +1,54 @@
+"""Joystick profiles: interpolation, and rejection of bad files with file and line."""
+import pytest
+
+from wallmo.joystick import ALPHA_RATE_MAX, Profile, ProfileError
+
+
+def write(tmp_path, text, name="p.csv"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_alpha_and_knob_interpolate_and_mode_is_piecewise_constant():
+    prof = Profile.from_rows([(0.0, 3, 0.0, 1.0), (0.2, 3, 1.0, 0.5), (0.4, 3, 0.0, 0.5),
+                              (0.5, 1, 0.0, 0.5)])
+    assert prof.sample(0.1) == pytest.approx((3, 0.5, 0.75), abs=1e-15)
+    assert prof.sample(0.3) == pytest.approx((3, 0.5, 0.5), abs=1e-15)
+    assert prof.sample(0.5)[0] == 1 and prof.sample(0.45)[0] == 3
+    assert prof.sample(-1.0) == (3, 0.0, 1.0) and prof.sample(9.0) == (1, 0.0, 0.5)
+
+
+def test_csv_round_trip(tmp_path):
+    prof = Profile.from_rows([(0.0, 2, 0.0, 1.0), (0.1, 2, -0.3333333333333333, 1.0)])
+    path = tmp_path / "x.csv"
+    prof.to_csv(path)
+    assert Profile.from_csv(path).sample(0.05) == prof.sample(0.05)
+
+
+@pytest.mark.parametrize("text, line, message", [
+    ("time,mode,alpha\n0,3,0\n", 1, "missing column.*knob"),
+    ("time,mode,alpha,knob\n0,3,0,1\n0,3,0.1,1\n", 3, "does not increase"),
+    ("time,mode,alpha,knob\n0,3,0,1\n0.001,3,1,1\n", 3, "rate of 1000"),
+    ("time,mode,alpha,knob\n0,3,0,1\n1,3,0.5,1\n2,1,0.5,1\n", 4, "mode changes from 3 to 1 while alpha"),
+    ("time,mode,alpha,knob\n0,3,0,1\n1,7,0,1\n", 3, "mode = 7"),
+    ("time,mode,alpha,knob\n0,3,1.5,1\n", 2, r"alpha = 1.5 is outside \[-1, 1\]"),
+    ("time,mode,alpha,knob\n0,3,0,2\n", 2, r"knob = 2.0 is outside \[0, 1\]"),
+    ("time,mode,alpha,knob\n0,3,x,1\n", 2, "not a number"),
+    ("time,mode,alpha,knob\n0,3,nan,1\n", 2, "not a finite number"),
+    ("", 1, "empty file"),
+])
+def test_bad_profiles_name_file_and_line(tmp_path, text, line, message):
+    path = write(tmp_path, text)
+    with pytest.raises(ProfileError, match=message) as err:
+        Profile.from_csv(path)
+    assert str(err.value).startswith(f"{path}:{line}:")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(ProfileError, match="cannot read joystick profile"):
+        Profile.from_csv(tmp_path / "nope.csv")
+
+
+def test_rate_limit_allows_full_deflection_at_the_limit():
+    Profile.from_rows([(0.0, 3, 0.0, 1.0), (1.0 / ALPHA_RATE_MAX, 3, 1.0, 1.0)])

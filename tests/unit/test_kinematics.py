@@ -1,0 +1,102 @@
+"""Kinematics: FK as printed after eq. (3), IK eq. (4), Jacobian and its derivative."""
+import math
+
+import numpy as np
+import pytest
+
+from wallmo.kinematics import (check_joint_limits, forward, inverse, jacobian, jacobian_dot,
+                               solve_jacobian)
+from wallmo.params import DEFAULT
+
+
+def random_joints(n, seed=0, p=DEFAULT):
+    rng = np.random.default_rng(seed)
+    return rng.uniform(p.q_min, p.q_max, size=(n, 3))
+
+
+def test_fk_ik_identity():
+    worst = 0.0
+    for q in random_joints(2000):
+        q_back = inverse(forward(q))
+        worst = max(worst, float(np.max(np.abs(np.array(q_back) - q))))
+    assert worst < 1e-12
+
+
+def test_forward_matches_transformation_matrix_eq3():
+    # Build 0T_e from eq. (3) columns and compare with the homogeneous product (2).
+    p = DEFAULT
+    for q1, q2, q3 in random_joints(50, seed=1):
+        def rot(t):
+            return np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
+
+        def trans(x, y):
+            return np.array([[1, 0, x], [0, 1, y], [0, 0, 1]])
+        # planar chain: base rotation q1 - pi/2, slide q2 along the rotated y... use eq. (3) directly
+        t = np.array([
+            [math.sin(q1 + q3), math.cos(q1 + q3),
+             p.a2 * math.sin(q1) + p.delta_y * math.cos(q1 + q3) + p.delta_x * math.sin(q1 + q3) + math.cos(q1) * q2],
+            [-math.cos(q1 + q3), math.sin(q1 + q3),
+             -p.a2 * math.cos(q1) - p.delta_x * math.cos(q1 + q3) + p.delta_y * math.sin(q1 + q3) + math.sin(q1) * q2],
+            [0, 0, 1]])
+        # the same transform as a chain: o3 = q2 u + a2 n, then the panel frame rotated by q1+q3-pi/2
+        o3 = trans(q2 * math.cos(q1) + p.a2 * math.sin(q1), q2 * math.sin(q1) - p.a2 * math.cos(q1))
+        chain = o3 @ rot(q1 + q3 - math.pi / 2) @ trans(p.delta_x, p.delta_y)
+        assert np.allclose(chain, t, atol=1e-14)
+        x, y, th = forward((q1, q2, q3))
+        assert np.allclose([x, y], t[:2, 2], atol=1e-15)
+        assert math.isclose(th, math.atan2(t[1, 0], t[0, 0]), abs_tol=1e-14) or \
+            math.isclose(abs(th - math.atan2(t[1, 0], t[0, 0])), 2 * math.pi, abs_tol=1e-12)
+
+
+def test_jacobian_matches_finite_differences():
+    eps = 1e-6
+    for q in random_joints(200, seed=2):
+        j = jacobian(q)
+        fd = np.zeros((3, 3))
+        for k in range(3):
+            dq = np.zeros(3)
+            dq[k] = eps
+            fd[:, k] = (np.array(forward(q + dq)) - np.array(forward(q - dq))) / (2 * eps)
+        assert np.max(np.abs(j - fd)) < 1e-7
+
+
+def test_jacobian_determinant_is_minus_q2():
+    for q in random_joints(200, seed=3):
+        assert math.isclose(np.linalg.det(jacobian(q)), -q[1], rel_tol=1e-12)
+
+
+def test_jacobian_dot_matches_finite_differences():
+    rng = np.random.default_rng(4)
+    eps = 1e-6
+    for q in random_joints(100, seed=4):
+        qd = rng.normal(size=3)
+        fd = (jacobian(q + eps * qd) - jacobian(q - eps * qd)) / (2 * eps)
+        assert np.max(np.abs(jacobian_dot(q, qd) - fd)) < 1e-7
+
+
+def test_solve_jacobian_matches_linear_solve():
+    rng = np.random.default_rng(5)
+    for q in random_joints(200, seed=5):
+        v = rng.normal(size=3)
+        assert np.allclose(solve_jacobian(q, v), np.linalg.solve(jacobian(q), v), rtol=1e-11, atol=1e-12)
+
+
+def test_unreachable_pose_names_the_value():
+    with pytest.raises(ValueError, match="unreachable"):
+        inverse((DEFAULT.delta_x, DEFAULT.delta_y, 0.0))  # joint 3 at the base
+
+
+@pytest.mark.parametrize("joint, value", [(0, 1.5), (1, 0.5), (2, -0.2)])
+def test_pose_outside_joint_limits_names_joint_and_value(joint, value):
+    q = [1.1, 0.8, 0.4708]
+    q[joint] = value
+    pose = forward(q)
+    with pytest.raises(ValueError, match=rf"q{joint + 1} = {value:g}.*outside the joint range"):
+        inverse(pose)
+    with pytest.raises(ValueError, match=rf"q{joint + 1}"):
+        check_joint_limits(q)
+
+
+def test_nan_joint_is_rejected():
+    with pytest.raises(ValueError, match="q2 = nan"):
+        check_joint_limits((1.0, float("nan"), 0.3))
