@@ -1,0 +1,105 @@
+"""Figures of merit of a run: path error per primitive, saturation time, leader switches.
+
+Works on any structured array with the fields of :data:`wallmo.simulation.FIELDS`
+(the reference simulation's, or a co-simulation result with its time label
+aligned).
+
+Path error is the distance of the tool pose from the active primitive's
+path, computed from the controller's reference (which lies on the path):
+
+* Lift:  position |x - x_ref|, angle |theta - theta_ref|;
+* Move:  position |y - y_ref|, angle |theta - theta_ref|;
+* Slide: position from x - x_ref and from the y(theta) relation, i.e.
+  (y - 2 delta_y cos theta) - (y_ref - 2 delta_y cos theta_ref); theta is the
+  path parameter, so there is no angle error;
+* hold:  position |(x, y) - (x_ref, y_ref)|, angle |theta - theta_ref|.
+
+The controller acts on row k-1's inputs, so the active primitive on row k is
+the joystick mode of row k-1; and it starts on its second step, so rows
+before t = 2h carry no reference and are left out.
+"""
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from .params import DEFAULT, RobotParams
+
+MODE_NAMES = {0: "hold", 1: "move", 2: "slide", 3: "lift"}
+
+
+def active_mode(r: np.ndarray) -> np.ndarray:
+    """The primitive the controller's reference on each row belongs to."""
+    mode = np.asarray(r["mode"]).astype(int)
+    return np.concatenate([mode[:1], mode[:-1]])
+
+
+def valid_rows(r: np.ndarray) -> np.ndarray:
+    """Rows that carry a controller reference (t >= 2 h)."""
+    t = np.asarray(r["time"], float)
+    h = t[1] - t[0] if len(t) > 1 else 0.0
+    return t >= 2 * h - 1e-12
+
+
+def path_error(r: np.ndarray, p: RobotParams = DEFAULT) -> tuple[np.ndarray, np.ndarray]:
+    """(position error [m], angle error [rad]) of every row; NaN where there is no reference."""
+    mode = active_mode(r)
+    dx = r["x"] - r["x_ref"]
+    dy = r["y"] - r["y_ref"]
+    dth = r["theta"] - r["theta_ref"]
+    dys = (r["y"] - 2 * p.delta_y * np.cos(r["theta"])) - (r["y_ref"] - 2 * p.delta_y * np.cos(r["theta_ref"]))
+    pos = np.select([mode == 3, mode == 1, mode == 2], [np.abs(dx), np.abs(dy), np.hypot(dx, dys)],
+                    default=np.hypot(dx, dy))
+    ang = np.where(mode == 2, 0.0, np.abs(dth))
+    ok = valid_rows(r)
+    return np.where(ok, pos, np.nan), np.where(ok, ang, np.nan)
+
+
+def leader_switches(r: np.ndarray) -> int:
+    """Number of changes of the leading joint (eq. 6's i*)."""
+    return int(np.count_nonzero(np.diff(np.asarray(r["lead"]))))
+
+
+def time_to_reach(r: np.ndarray, field: str, delta: float) -> float:
+    """First time [s] at which ``field`` has moved by ``delta`` from its start (inf if never)."""
+    v = np.asarray(r[field], float)
+    moved = (v - v[0]) * math.copysign(1.0, delta) >= abs(delta)
+    idx = np.nonzero(moved)[0]
+    return float(r["time"][idx[0]]) if len(idx) else math.inf
+
+
+def summary(r: np.ndarray, targets: dict[str, float] | None = None,
+            p: RobotParams = DEFAULT) -> dict[str, Any]:
+    """Figures of merit of a run, in SI units with the unit in each key's name."""
+    t = np.asarray(r["time"], float)
+    h = float(t[1] - t[0]) if len(t) > 1 else 0.0
+    pos, ang = path_error(r, p)
+    mode = active_mode(r)
+    out: dict[str, Any] = {
+        "duration_s": float(t[-1] - t[0]),
+        "max_path_error_mm": float(np.nanmax(pos)) * 1e3 if np.any(np.isfinite(pos)) else 0.0,
+        "max_angle_error_mrad": float(np.nanmax(ang)) * 1e3 if np.any(np.isfinite(ang)) else 0.0,
+        "leader_switches": leader_switches(r),
+        "moving_time_s": float(np.count_nonzero(np.abs(r["s_dot"]) > 0) * h),
+    }
+    for i in (1, 2, 3):
+        out[f"time_at_limit_{i}_s"] = float(np.count_nonzero(r[f"sat{i}"]) * h)
+    for i in (1, 2, 3):
+        out[f"end_stop_{i}_s"] = float(np.count_nonzero(r[f"stop{i}"]) * h)
+    for m, name in MODE_NAMES.items():
+        sel = (mode == m) & np.isfinite(pos)
+        if m and np.any(sel):
+            out[f"{name}_path_error_mm"] = float(np.max(pos[sel])) * 1e3
+            out[f"{name}_angle_error_mrad"] = float(np.max(ang[sel])) * 1e3
+    out["nan_values"] = int(sum(np.count_nonzero(~np.isfinite(r[f])) for f in r.dtype.names
+                                if r.dtype[f].kind == "f"))
+    if targets:
+        end = r[-1]
+        if "rail_x" in targets and "seat_y" in targets:
+            miss = math.hypot(float(end["x"]) - targets["rail_x"], float(end["y"]) - targets["seat_y"])
+            out["target_miss_mm"] = miss * 1e3
+            out["final_theta_mrad"] = float(end["theta"]) * 1e3
+            out["targets_hit"] = bool(miss <= 1.5e-3 and abs(float(end["theta"])) <= 1e-3)
+    return out
