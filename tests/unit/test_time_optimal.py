@@ -1,0 +1,145 @@
+"""Time-optimal Lift (bench/time_optimal.py): toppra vs numerical integration.
+
+Reference numbers (0.3 m Lift from LIFT_Q0, from rest, end velocity free,
+Table 3 torque limits, project dynamics):
+
+* viscous friction k_f qd (the project's model): 0.131498 / 0.231962 / 0.349239 s
+  for m3 = 40 / 90 / 130 kg;
+* without friction: 0.231781 s for 90 kg - this is the independent 0.2318 s.
+  The project's viscous friction (2 N.m.s/rad on q1, which is at its 1000 N.m
+  limit all along) costs 0.18 ms (+0.078 %), so the independent number was
+  computed without friction; with it the time is 0.2320 s to 4 digits.
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from wallmo.dynamics import inverse_dynamics
+from wallmo.params import DEFAULT
+from wallmo.scenarios import LIFT_Q0
+
+
+def _load():
+    try:
+        return importlib.import_module("bench.time_optimal")
+    except ImportError:
+        path = Path(__file__).resolve().parents[2] / "bench" / "time_optimal.py"
+        spec = importlib.util.spec_from_file_location("bench_time_optimal", path)
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+
+
+to = _load()
+
+#: toppra grid for the tests.  Collocation on a uniform grid is first order in
+#: the grid step: measured relative error vs the adaptive integration is
+#: -3.4e-5 (N=100), -8.5e-6 (N=500), -1.2e-6 (N=2000) at 90 kg.
+GRID = 500
+#: Agreement asserted between the methods at GRID: 10x the measured
+#: discretization error, and 50x tighter than the 0.5 % goal.
+REL_TOL = 1e-4
+
+
+def test_path_derivatives_match_finite_differences():
+    h = 1e-5
+    for s in (0.0 + h, 0.15, 0.3 - h):
+        q, qs, qss = to.lift_joint_path(s)
+        qp, qsp, _ = to.lift_joint_path(s + h)
+        qm, qsm, _ = to.lift_joint_path(s - h)
+        np.testing.assert_allclose(qs, (qp - qm) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(qss, (qsp - qsm) / (2 * h), atol=1e-6)
+
+
+def test_path_coefficients_reproduce_inverse_dynamics():
+    p = DEFAULT.with_payload(90.0)
+    for s, sd, sdd in ((0.0, 0.0, 3.0), (0.12, 1.7, 9.0), (0.3, 2.6, -4.0)):
+        q, qs, qss = to.lift_joint_path(s, LIFT_Q0, p)
+        m, c, g, f = to.path_coefficients(s, LIFT_Q0, p)
+        tau = inverse_dynamics(q, qs * sd, qss * sd * sd + qs * sdd, p)
+        np.testing.assert_allclose(m * sdd + c * sd * sd + g + f * sd, tau, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("payload, expected", [(40.0, 0.131498), (90.0, 0.231962), (130.0, 0.349239)])
+def test_integration_times(payload, expected):
+    t = to.lift_time_optimal(payload, method="integration")
+    assert t == pytest.approx(expected, abs=1e-6)
+
+
+def test_90kg_time_and_the_independent_number():
+    # Project dynamics (viscous friction included): 0.231962 s.
+    t = to.lift_time_optimal(90.0, method="integration")
+    assert t == pytest.approx(0.231962, abs=1e-6)
+    # The independent 0.2318 s is reproduced only without friction (0.231781 s);
+    # a toppra callback that includes k_f qd models it as k_f q' sd^2: 0.232002 s.
+    assert round(to.lift_time_optimal(90.0, method="integration", friction="none"), 4) == 0.2318
+    assert round(t, 4) == 0.2320
+    assert to.lift_time_optimal(90.0, method="integration", friction="quadratic") == pytest.approx(
+        0.232002, abs=1e-6)
+
+
+def test_heavier_payload_is_slower():
+    times = [to.lift_time_optimal(m, method="integration") for m in (40.0, 65.0, 90.0, 110.0, 130.0)]
+    assert all(a < b for a, b in zip(times, times[1:]))
+
+
+def test_end_at_rest_is_slower_than_end_free():
+    free = to.lift_time_optimal(90.0, method="integration")
+    rest = to.lift_time_optimal(90.0, method="integration", sd_end=0.0)
+    assert rest == pytest.approx(0.270125, abs=1e-5)
+    assert rest > free
+
+
+def test_joint1_torque_is_the_active_limit():
+    rows = to.limiting_joints(90.0, n=11)
+    for t, s, sd, tau, active in rows:
+        assert active == 0
+        assert tau[0] == pytest.approx(DEFAULT.tau_max[0], rel=1e-9)
+        assert abs(tau[1]) < 0.6 * DEFAULT.tau_max[1]
+        assert abs(tau[2]) < 0.01 * DEFAULT.tau_max[2]
+    # the max-velocity curve is far above the motion (no switching points needed)
+    assert rows[-1][2] < 3.0 < 40.0 < to.max_velocity_curve(0.0, 90.0, sd_hi=1e4)
+
+
+def test_bad_arguments():
+    with pytest.raises(ValueError):
+        to.lift_time_optimal(90.0, method="nope")
+    with pytest.raises(ValueError):
+        to.lift_time_optimal(90.0, friction="coulomb")
+
+
+# --- toppra part -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("payload", [40.0, 90.0, 130.0])
+def test_toppra_agrees_with_integration(payload):
+    pytest.importorskip("toppra")
+    t_tp = to.lift_time_optimal(payload, grid=GRID, method="toppra")
+    t_in = to.lift_time_optimal(payload, method="integration")
+    assert t_tp == pytest.approx(t_in, rel=REL_TOL)
+
+
+@pytest.mark.parametrize("friction, sd_end", [("none", None), ("quadratic", None), ("viscous", 0.0)])
+def test_toppra_agrees_under_other_conditions(friction, sd_end):
+    pytest.importorskip("toppra")
+    t_tp = to.lift_time_optimal(90.0, grid=GRID, friction=friction, sd_end=sd_end)
+    t_in = to.lift_time_optimal(90.0, method="integration", friction=friction, sd_end=sd_end)
+    assert t_tp == pytest.approx(t_in, rel=REL_TOL)
+
+
+def test_toppra_profile_respects_the_torque_limits():
+    pytest.importorskip("toppra")
+    p = DEFAULT.with_payload(90.0)
+    t, s, sd, sdd = to._toppra_solve(0.3, LIFT_Q0, p, GRID, "viscous", None, return_profile=True)
+    # toppra's collocation constraint: tau(s_i, sd_i, sdd_i) within limits at every grid point i < N
+    tau = to.torques_along(s[:-1], sd[:-1], sdd, LIFT_Q0, p)
+    ratio = np.abs(tau) / np.asarray(p.tau_max)
+    assert ratio.max() <= 1 + 1e-6
+    assert np.all(ratio[1:, 0] > 1 - 1e-4)   # joint 1 saturated along the path
+    assert math.isclose(t, 0.231960, abs_tol=2e-6)
