@@ -547,22 +547,25 @@ def check_ssp(ssp: Path | str) -> list[str]:
     return problems
 
 
-def pack_ssp(fmus: dict[str, Path], out: Path, ssp_dir: Path = SSP_SRC) -> Path:
-    """Write the SSP archive from ssp/ and the built FMUs (model name -> path)."""
-    entries = {SSD_NAME: (ssp_dir / SSD_NAME).read_bytes()}
+def pack_ssp(fmus: dict[str, Path], out: Path, sources: dict[str, bytes]) -> Path:
+    """Write the SSP archive from the ssp/ sources (name -> bytes) and the built FMUs (model -> path)."""
+    entries = {SSD_NAME: sources[SSD_NAME]}
     for model, path in fmus.items():
         entries[f"resources/{model}.fmu"] = Path(path).read_bytes()
-    for name in SSV_SCENARIOS:
-        entries[f"resources/{name}.ssv"] = (ssp_dir / f"{name}.ssv").read_bytes()
+    for name, data in sources.items():
+        if name.endswith(".ssv"):
+            entries[f"resources/{name}"] = data
     write_zip(out, entries)
     return out
 
 
 # -- everything ----------------------------------------------------------------
 
-def build_all(out_dir: Path | str = "build", force: bool = False) -> dict[str, Path]:
+def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True
+              ) -> dict[str, Path]:
     """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
-    if relative); rebuild only what changed.  Returns {model name or 'ssp': path}.
+    if relative); rebuild only what changed.  With ``sync_sources`` also refresh the
+    generated files in ssp/.  Returns {model name or 'ssp': path}.
     """
     out_dir = Path(out_dir)
     if not out_dir.is_absolute():
@@ -570,13 +573,15 @@ def build_all(out_dir: Path | str = "build", force: bool = False) -> dict[str, P
     out_dir.mkdir(parents=True, exist_ok=True)
     state = _load_state(out_dir)
     paths = {model: build_fmu(model, out_dir, force, _state=state) for model in SLAVES}
-    sync_ssp_sources()
+    sources = ssp_sources()
+    if sync_sources:
+        sync_ssp_sources()
     ssp = out_dir / SSP_NAME
     inputs = _digest([Path(__file__).read_bytes()]
-                     + [(SSP_SRC / n).read_bytes() for n in sorted(ssp_sources())]
+                     + [x for name in sorted(sources) for x in (name.encode(), sources[name])]
                      + [state[p.name]["sha256"].encode() for p in paths.values()])
     if force or not _up_to_date(state, ssp, inputs):
-        pack_ssp(paths, ssp)
+        pack_ssp(paths, ssp, sources)
         problems = check_ssp(ssp)
         if problems:
             raise RuntimeError(f"{ssp} is inconsistent:\n  " + "\n  ".join(problems))

@@ -101,6 +101,19 @@ def first_error(slave: Fmi2Slave, variables: tuple[Var, ...], causality: str) ->
             if msg:
                 return msg
     return None
+
+def failure(e: Exception) -> str:
+    """Log text of an exception caught in an FMI call (slaves never let one escape:
+    pythonfmu 0.7.0 turns it into fmi2Fatal and then frees its Python objects twice in
+    fmi2FreeInstance, which corrupts the host interpreter)."""
+    return str(e) if isinstance(e, ValueError) else f"internal error: {type(e).__name__}: {e}"
+
+
+def step_error(current_time: float, step_size: float) -> Optional[str]:
+    """A message if (current_time, step_size) is not a valid communication step, else None."""
+    if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0):
+        return f"communication step t = {current_time!r} s, h = {step_size!r} s: need finite t and h > 0 s"
+    return None
 # ---- end of shared FMU helpers ----
 
 FMU_TAG = "joystick"
@@ -142,6 +155,7 @@ class WallMoJoystick(Fmi2Slave):
         self.profile_file = ""
         self._start_time = 0.0
         self._profile = None
+        self._failed: Optional[str] = None
         self._publish(self._load_profile().sample(self._start_time))
         declare(self, self._vars)
 
@@ -168,25 +182,29 @@ class WallMoJoystick(Fmi2Slave):
         self._start_time = float(start_time)
 
     def exit_initialization_mode(self):
-        msg = first_error(self, self._vars, "parameter")
-        if msg is None:
+        # Never raises (see failure()): a bad parameter is logged, and every do_step discards.
+        self._failed = first_error(self, self._vars, "parameter")
+        if self._failed is None:
             try:
                 self._profile = self._load_profile()
-            except (ValueError, OSError) as e:
-                msg = str(e)
-        if msg is not None:
-            # pythonfmu turns any exception into fmi2Fatal; fmi2Error is not reachable.
-            self.log(msg, status=Fmi2Status.error)
-            raise ValueError(msg)
-        self._publish(self._profile.sample(self._start_time))
+                self._publish(self._profile.sample(self._start_time))
+            except Exception as e:
+                self._failed = failure(e)
+        if self._failed is not None:
+            self.log(self._failed, status=Fmi2Status.error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0):
-            self.log(f"t = {current_time!r} s, h = {step_size!r} s: need finite t and h > 0",
-                     status=Fmi2Status.error)
-            return False
-        if self._profile is None:
-            self.log("do_step called before exit_initialization_mode", status=Fmi2Status.error)
-            return False
-        self._publish(self._profile.sample(current_time + step_size))
-        return True
+        if self._failed is not None:
+            msg = f"initialisation failed: {self._failed}"
+        elif self._profile is None:
+            msg = "do_step called before exit_initialization_mode"
+        else:
+            msg = step_error(current_time, step_size)
+        if msg is None:
+            try:
+                self._publish(self._profile.sample(current_time + step_size))
+                return True
+            except Exception as e:
+                msg = failure(e)
+        self.log(f"t = {current_time:g} s: {msg}", status=Fmi2Status.error)
+        return False

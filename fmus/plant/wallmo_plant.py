@@ -101,6 +101,19 @@ def first_error(slave: Fmi2Slave, variables: tuple[Var, ...], causality: str) ->
             if msg:
                 return msg
     return None
+
+def failure(e: Exception) -> str:
+    """Log text of an exception caught in an FMI call (slaves never let one escape:
+    pythonfmu 0.7.0 turns it into fmi2Fatal and then frees its Python objects twice in
+    fmi2FreeInstance, which corrupts the host interpreter)."""
+    return str(e) if isinstance(e, ValueError) else f"internal error: {type(e).__name__}: {e}"
+
+
+def step_error(current_time: float, step_size: float) -> Optional[str]:
+    """A message if (current_time, step_size) is not a valid communication step, else None."""
+    if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0):
+        return f"communication step t = {current_time!r} s, h = {step_size!r} s: need finite t and h > 0 s"
+    return None
 # ---- end of shared FMU helpers ----
 
 FMU_TAG = "plant"
@@ -161,6 +174,7 @@ class WallMoPlant(Fmi2Slave):
         self.h_int = float(install.h_int)
         self.qd_ref1 = self.qd_ref2 = self.qd_ref3 = 0.0
         self._plant = None
+        self._failed: Optional[str] = None
         self._publish(self._make_plant())
         declare(self, self._vars)
 
@@ -178,34 +192,33 @@ class WallMoPlant(Fmi2Slave):
         self.x, self.y, self.theta = (float(v) for v in plant.pose)
 
     def exit_initialization_mode(self):
-        msg = first_error(self, self._vars, "parameter")
-        if msg is None:
+        # Never raises (see failure()): a bad parameter is logged, and every do_step discards.
+        self._failed = first_error(self, self._vars, "parameter")
+        if self._failed is None:
             try:
                 self._plant = self._make_plant()
-            except ValueError as e:
-                msg = str(e)
-        if msg is not None:
-            # pythonfmu turns any exception into fmi2Fatal; fmi2Error is not reachable.
-            self.log(msg, status=Fmi2Status.error)
-            raise ValueError(msg)
-        self._publish(self._plant)
+                self._publish(self._plant)
+            except Exception as e:
+                self._failed = failure(e)
+        if self._failed is not None:
+            self.log(self._failed, status=Fmi2Status.error)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        msg = first_error(self, self._vars, "input")
-        if msg is None and not (step_size > 0 and math.isfinite(step_size)):
-            msg = f"communication step size = {step_size!r} s must be a finite number > 0"
-        if msg is None and self._plant is None:
+        if self._failed is not None:
+            msg = f"initialisation failed: {self._failed}"
+        elif self._plant is None:
             msg = "do_step called before exit_initialization_mode"
-        if msg is not None:
-            self.log(f"t = {current_time:g} s: {msg}", status=Fmi2Status.error)
-            return False
-        try:
-            self._plant.step((self.qd_ref1, self.qd_ref2, self.qd_ref3), step_size)
-        except ValueError as e:
-            self.log(f"t = {current_time:g} s: {e}", status=Fmi2Status.error)
-            return False
-        self._publish(self._plant)
-        return True
+        else:
+            msg = first_error(self, self._vars, "input") or step_error(current_time, step_size)
+        if msg is None:
+            try:
+                self._plant.step((self.qd_ref1, self.qd_ref2, self.qd_ref3), step_size)
+                self._publish(self._plant)
+                return True
+            except Exception as e:
+                msg = failure(e)
+        self.log(f"t = {current_time:g} s: {msg}", status=Fmi2Status.error)
+        return False
 
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
@@ -215,9 +228,13 @@ class WallMoPlant(Fmi2Slave):
     def _set_fmu_state(self, state):
         state = dict(state)
         core_state = state.pop("_core_state", None)
-        super()._set_fmu_state(state)
-        if core_state is not None:
-            if self._plant is None:
-                self._plant = self._make_plant()
-            self._plant.set_state(tuple(core_state))
-            self._publish(self._plant)
+        try:
+            super()._set_fmu_state(state)
+            if core_state is not None:
+                if self._plant is None:
+                    self._plant = self._make_plant()
+                self._plant.set_state(tuple(core_state))
+                self._publish(self._plant)
+        except Exception as e:        # never raise (see failure()); refuse to step instead
+            self._failed = f"cannot restore the FMU state: {failure(e)}"
+            self.log(self._failed, status=Fmi2Status.error)

@@ -1,0 +1,215 @@
+"""Each FMU alone under fmpy: simulate_fmu runs, bad inputs are discarded with a message."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi1 import FMICallException
+import fmpy.fmi2 as fmi2
+from fmpy.fmi2 import FMU2Slave
+
+H = 1e-3
+
+
+class Logged:
+    """An fmpy FMU2Slave with logging on, collecting (status, message) pairs."""
+
+    def __init__(self, fmu_path, tmp_path):
+        self.md = read_model_description(str(fmu_path))
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.messages: list[tuple[int, str]] = []
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(str(fmu_path), str(tmp_path / "x")),
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="t")
+        cb = fmi2.fmi2CallbackFunctions()
+        cb.logger = fmi2.fmi2CallbackLoggerTYPE(self._log)
+        cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+        cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+        self._callbacks = cb                     # keep the ctypes callbacks alive
+        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        self.fmu.setupExperiment(startTime=0.0)
+
+    def _log(self, env, instance, status, category, message):
+        self.messages.append((status, message.decode()))
+
+    def init(self, **start):
+        for name, value in start.items():
+            self.set(name, value)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+
+    def set(self, name, value):
+        kind = next(v.type for v in self.md.modelVariables if v.name == name)
+        {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
+         "Boolean": self.fmu.setBoolean}[kind]([self.vr[name]], [value])
+
+    def close(self):
+        """Terminate (may fail after an error) and always free the instance."""
+        try:
+            self.fmu.terminate()
+        except FMICallException:
+            pass
+        self.fmu.freeInstance()
+
+    def real(self, *names):
+        return self.fmu.getReal([self.vr[n] for n in names])
+
+
+@pytest.fixture
+def logged(tmp_path):
+    """Factory of Logged FMUs; frees them afterwards."""
+    made = []
+
+    def make(path):
+        obj = Logged(path, tmp_path / str(len(made)))
+        made.append(obj)
+        return obj
+
+    yield make
+    for obj in made:
+        obj.close()
+
+
+def test_plant_holds_its_pose_with_zero_reference(built, core):
+    sc = core.scenarios.get("install")
+    res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.5, output_interval=H)
+    q = np.column_stack([res["q1"], res["q2"], res["q3"]])
+    assert np.abs(q - np.array(sc.q0)).max() < 1e-9
+    x0 = core.kinematics.forward(sc.q0)
+    assert np.abs(np.column_stack([res["x"], res["y"], res["theta"]]) - x0).max() < 1e-9
+    assert not res["sat1"].any() and not res["stop2"].any()
+
+
+def test_plant_parameters_and_start_values(built, core):
+    md = read_model_description(str(built["WallMoPlant"]))
+    start = {v.name: v.start for v in md.modelVariables}
+    sc = core.scenarios.get("install")
+    assert [float(start[f"q{i}_0"]) for i in (1, 2, 3)] == list(sc.q0)
+    assert [float(start[f"q{i}"]) for i in (1, 2, 3)] == list(sc.q0)
+    q0 = (1.1, 0.8, 0.4708)
+    res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.05, output_interval=H,
+                       start_values={"q1_0": q0[0], "q2_0": q0[1], "q3_0": q0[2], "payload": 130.0})
+    assert abs(res["q2"][0] - 0.8) < 1e-12 and abs(res["q2"][-1] - 0.8) < 1e-9
+
+
+def test_plant_follows_a_speed_reference(built):
+    res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.3, output_interval=H,
+                       start_values={"qd_ref2": 0.05})
+    assert res["qd2"][-1] == pytest.approx(0.05, rel=1e-3)
+    assert res["q2"][-1] > res["q2"][0] + 0.01
+
+
+def test_joystick_plays_its_profile(built, core):
+    for scenario, name in ((4, "install"), (1, "lift")):
+        prof = core.scenarios.get(name).profile
+        res = simulate_fmu(str(built["WallMoJoystick"]), stop_time=min(prof.end_time, 3.0),
+                           output_interval=0.01, start_values={"scenario": scenario})
+        want = np.array([prof.sample(t) for t in res["time"]])
+        assert np.array_equal(res["mode"], want[:, 0].astype(int))
+        assert np.abs(res["alpha"] - want[:, 1]).max() < 1e-12
+        assert np.abs(res["knob"] - want[:, 2]).max() < 1e-12
+
+
+def test_controller_with_constant_valid_inputs(built):
+    q = {"q1": 1.1, "q2": 0.8, "q3": 0.4708}
+    res = simulate_fmu(str(built["WallMoController"]), stop_time=0.05, output_interval=H,
+                       start_values={"mode": 3, "alpha": 0.5, "knob": 1.0, **q})
+    assert res["qd_ref1"][0] == 0.0 and res["s"][0] == 0.0     # holds before its first valid step
+    assert np.all(np.isfinite(res["qd_ref2"]))
+    assert res["s_dot"][-1] == pytest.approx(0.5 * 0.05)        # alpha * knob * s_max_lift (install)
+    assert abs(res["qd_ref2"][-1]) > 0 and (res["lead"] == 0).all()
+
+
+def test_controller_holds_on_zero_inputs(built):
+    res = simulate_fmu(str(built["WallMoController"]), stop_time=0.02, output_interval=H)
+    for i in (1, 2, 3):
+        assert (res[f"qd_ref{i}"] == 0.0).all()
+
+
+@pytest.mark.parametrize("name, value, text", [
+    ("alpha", 1.5, "alpha = 1.5 is outside the allowed range [-1, 1]"),
+    ("knob", -0.1, "knob = -0.1 is outside the allowed range [0, 1]"),
+    ("mode", 7, "mode = 7 is outside the allowed range [0, 3]"),
+    ("q2", float("nan"), "q2 = nan m is not a finite number"),
+])
+def test_controller_discards_a_bad_input_and_says_why(built, logged, name, value, text):
+    c = logged(built["WallMoController"])
+    c.init()
+    c.fmu.doStep(0.0, H)
+    c.set(name, value)
+    with pytest.raises(FMICallException) as e:
+        c.fmu.doStep(H, H)
+    assert e.value.status == 2                                  # fmi2Discard
+    assert any(status == 3 and text in msg for status, msg in c.messages), c.messages
+
+
+def test_plant_discards_a_non_finite_reference(built, logged):
+    p = logged(built["WallMoPlant"])
+    p.init()
+    p.set("qd_ref1", float("inf"))
+    with pytest.raises(FMICallException) as e:
+        p.fmu.doStep(0.0, H)
+    assert e.value.status == 2
+    assert any("qd_ref1 = inf rad/s is not a finite number" in m for _, m in p.messages)
+
+
+@pytest.mark.parametrize("model, start, text", [
+    ("WallMoPlant", {"payload": 200.0}, "payload = 200.0 kg is outside the allowed range [40, 130] kg"),
+    ("WallMoPlant", {"h_int": 0.0}, "h_int = 0.0 s must be a finite step > 0 s"),
+    ("WallMoPlant", {"q2_0": 0.5}, "q2_0 = 0.5 m is outside the allowed range [0.702, 1.202] m"),
+    ("WallMoController", {"strategy": 5}, "strategy = 5 is outside the allowed range [0, 1]"),
+    ("WallMoJoystick", {"scenario": 0}, "scenario = 0 needs profile_file"),
+])
+def test_bad_parameter_is_logged_and_every_step_discarded(built, logged, model, start, text):
+    # pythonfmu 0.7.0 turns an exception into fmi2Fatal and then double-frees in
+    # fmi2FreeInstance (host segfault), so the slaves never raise: init succeeds,
+    # the error is logged, and do_step returns fmi2Discard.
+    f = logged(built[model])
+    f.init(**start)
+    assert any(status == 3 and text in m for status, m in f.messages), f.messages
+    for _ in range(2):
+        with pytest.raises(FMICallException) as e:
+            f.fmu.doStep(0.0, H)
+        assert e.value.status == 2
+    assert any("initialisation failed: " + text in m for _, m in f.messages)
+
+
+def test_plant_state_get_set_and_serialize(built, logged):
+    p = logged(built["WallMoPlant"])
+    p.init()
+    p.set("qd_ref2", 0.05)
+    t = 0.0
+    for _ in range(50):
+        p.fmu.doStep(t, H)
+        t += H
+    state = p.fmu.getFMUstate()
+    blob = p.fmu.serializeFMUstate(state)
+    t_saved = t
+    for _ in range(50):
+        p.fmu.doStep(t, H)
+        t += H
+    after = p.real("q1", "q2", "q3", "qd2", "tau2")
+    for restore in (lambda: p.fmu.setFMUstate(state),
+                    lambda: p.fmu.setFMUstate(p.fmu.deSerializeFMUstate(blob))):
+        restore()
+        t = t_saved
+        for _ in range(50):
+            p.fmu.doStep(t, H)
+            t += H
+        assert p.real("q1", "q2", "q3", "qd2", "tau2") == after
+
+
+def test_controller_state_round_trip(built, logged):
+    c = logged(built["WallMoController"])
+    c.init(mode=3, alpha=1.0, knob=1.0, q1=1.1, q2=0.8, q3=0.4708)
+    for k in range(5):
+        c.fmu.doStep(k * H, H)
+    state = c.fmu.getFMUstate()
+    s5 = c.real("s")
+    for k in range(5, 10):
+        c.fmu.doStep(k * H, H)
+    s10 = c.real("s")
+    c.fmu.setFMUstate(state)
+    assert c.real("s") == s5
+    for k in range(5, 10):
+        c.fmu.doStep(k * H, H)
+    assert c.real("s") == s10 != s5
