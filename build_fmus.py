@@ -310,6 +310,21 @@ def embed_profile(joystick_fmu: Path | str, csv_path: Path | str, out_fmu: Path 
     return out_fmu
 
 
+def embed_profile_in_ssp(ssp: Path | str, csv_path: Path | str, out_ssp: Path | str) -> Path:
+    """Copy an SSP with its joystick FMU replaced by one playing ``csv_path`` by default.
+
+    Run the copy with 'joystick.scenario' = 0 (the copy's default) for the CSV to play.
+    """
+    entries = read_zip(Path(ssp))
+    name = f"resources/{COMPONENTS['joystick']}.fmu"
+    with tempfile.TemporaryDirectory() as tmp:
+        src, dst = Path(tmp) / "in.fmu", Path(tmp) / "out.fmu"
+        src.write_bytes(entries[name])
+        entries[name] = embed_profile(src, csv_path, dst).read_bytes()
+    write_zip(Path(out_ssp), entries)
+    return Path(out_ssp)
+
+
 # -- parameter values ----------------------------------------------------------
 
 def scenario_values(name: str, core=None, **params: Any) -> dict[str, Any]:

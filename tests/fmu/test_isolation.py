@@ -1,0 +1,80 @@
+"""The FMUs run on their bundled core only: never the project's ``wallmo``."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import fmpy
+import numpy as np
+
+import build_fmus
+
+#: Runs every FMU with fmpy in a process where ``wallmo`` cannot be imported.
+CHILD = textwrap.dedent('''
+    import importlib.abc, json, sys
+    root, work, *fmus = sys.argv[1:]
+    sys.path[:] = [p for p in sys.path if p not in ("", ".") and not p.startswith(root)]
+    attempts = []
+
+    class Block(importlib.abc.MetaPathFinder):
+        """Make the project's package unimportable, and note who asked."""
+        def find_spec(self, name, path=None, target=None):
+            if name == "wallmo" or name.startswith("wallmo."):
+                attempts.append(name)
+                raise ModuleNotFoundError(f"blocked: {name}")
+            return None
+
+    sys.meta_path.insert(0, Block())
+    import fmpy
+    out = {"attempts": attempts, "results": {}, "dirs": {}}
+    for fmu in fmus:
+        model = fmu.rsplit("/", 1)[-1][:-4]
+        unzip = fmpy.extract(fmu, f"{work}/{model}")
+        res = fmpy.simulate_fmu(unzip, stop_time=0.02, output_interval=0.001)
+        out["results"][model] = {n: [float(v) for v in res[n]] for n in res.dtype.names}
+        out["dirs"][model] = str(unzip)
+    out["attempts"] = attempts
+    out["wallmo_loaded"] = sorted(n for n in sys.modules if n == "wallmo" or n.startswith("wallmo."))
+    out["cores"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
+                    if n.startswith("_wallmo_core_")}
+    out["pythonfmu"] = sys.modules["pythonfmu"].__file__
+    print(json.dumps(out))
+''')
+
+
+def test_fmus_run_where_the_project_is_not_importable(built, tmp_path):
+    script = tmp_path / "child.py"
+    script.write_text(CHILD)
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP")}
+    fmus = [str(built[m]) for m in build_fmus.SLAVES]
+    proc = subprocess.run([sys.executable, "-I", str(script), str(build_fmus.ROOT), str(tmp_path), *fmus],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["attempts"] == [] and out["wallmo_loaded"] == []
+    tags = {"WallMoPlant": "plant", "WallMoController": "controller", "WallMoJoystick": "joystick"}
+    for model, unzip in out["dirs"].items():
+        mine = {n: f for n, f in out["cores"].items() if n.startswith(f"_wallmo_core_{tags[model]}_")}
+        assert mine, out["cores"]
+        for name, file in mine.items():
+            assert file and Path(file).resolve().is_relative_to(Path(unzip).resolve() / "resources"), (name, file)
+    assert str(tmp_path) in out["pythonfmu"]       # even pythonfmu is the FMU's bundled copy
+    plant = out["results"]["WallMoPlant"]
+    assert max(plant["q2"]) - min(plant["q2"]) < 1e-9
+
+
+def test_fmu_ignores_the_hosts_wallmo(built, tmp_path):
+    import wallmo.plant   # the project's copy, loaded in this (host) process
+
+    host_file = Path(wallmo.plant.__file__).resolve()
+    unzip = fmpy.extract(str(built["WallMoPlant"]), str(tmp_path / "plant"))
+    res = fmpy.simulate_fmu(unzip, stop_time=0.01, output_interval=0.001)
+    assert np.isfinite(res["q1"]).all()
+    cores = [m for n, m in sys.modules.items() if n.startswith("_wallmo_core_plant_") and n.endswith(".plant")]
+    assert cores and all(m.Plant is not wallmo.plant.Plant for m in cores)
+    assert all(Path(m.__file__).resolve() != host_file for m in cores)
+    assert sys.modules["wallmo.plant"] is wallmo.plant

@@ -1,0 +1,223 @@
+"""The SSP: valid SSD, consistent connections, typed parameter sets, runs under fmpy and libcosim."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.ssp.simulation import set_value, simulate_ssp
+from fmpy.ssp.ssd import read_ssv as fmpy_read_ssv
+from lxml import etree
+
+import build_fmus
+
+NS = build_fmus.NS
+
+
+def test_ssp_sources_are_up_to_date():
+    """ssp/ holds exactly what build_fmus generates (run `python build_fmus.py` after a change)."""
+    generated = build_fmus.ssp_sources()
+    on_disk = {p.name: p.read_bytes() for p in build_fmus.SSP_SRC.iterdir() if p.is_file()}
+    assert on_disk == generated
+
+
+def test_ssd_and_ssv_validate_against_fmpys_xsd():
+    assert build_fmus.validate_ssd((build_fmus.SSP_SRC / "SystemStructure.ssd").read_bytes()) == []
+    for name in build_fmus.SSV_SCENARIOS:
+        fmpy_read_ssv(str(build_fmus.SSP_SRC / f"{name}.ssv"), validate=True)
+
+
+def test_osp_annotation_is_where_libcosim_reads_it():
+    root = etree.parse(str(build_fmus.SSP_SRC / "SystemStructure.ssd")).getroot()
+    algo = root.findall("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']"
+                        "/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    assert len(algo) == 1 and float(algo[0].get("baseStepSize")) == 0.001
+
+
+def test_every_signal_is_connected_and_every_output_recorded():
+    root = etree.parse(str(build_fmus.SSP_SRC / "SystemStructure.ssd")).getroot()
+    conns = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+             for c in root.iterfind(".//ssd:Connection", NS)}
+    want = {("joystick", n, "controller", n) for n in ("mode", "alpha", "knob")}
+    want |= {("plant", f"{s}{i}", "controller", f"{s}{i}") for s in ("q", "qd", "tau", "sat") for i in (1, 2, 3)}
+    want |= {("controller", f"qd_ref{i}", "plant", f"qd_ref{i}") for i in (1, 2, 3)}
+    assert conns == want
+    connectors = {(c.getparent().getparent().get("name"), c.get("name"))
+                  for c in root.iterfind(".//ssd:Component/ssd:Connectors/ssd:Connector", NS)}
+    for comp, model in build_fmus.COMPONENTS.items():
+        for v in build_fmus.variables(model):
+            if v.causality == "output":
+                assert (comp, v.name) in connectors
+
+
+def test_packed_ssp_is_consistent(built):
+    assert build_fmus.check_ssp(built["ssp"]) == []
+    names = set(zipfile.ZipFile(built["ssp"]).namelist())
+    assert names == {"SystemStructure.ssd", *(f"resources/{m}.fmu" for m in build_fmus.SLAVES),
+                     *(f"resources/{s}.ssv" for s in build_fmus.SSV_SCENARIOS)}
+
+
+def _with_ssd(ssp: Path, out: Path, edit) -> Path:
+    entries = build_fmus.read_zip(ssp)
+    entries["SystemStructure.ssd"] = edit(entries["SystemStructure.ssd"].decode()).encode()
+    build_fmus.write_zip(out, entries)
+    return out
+
+
+@pytest.mark.parametrize("old, new, problem", [
+    ('startConnector="knob"', 'startConnector="knobb"', "joystick.knobb is not a declared output"),
+    ('endConnector="sat3"', 'endConnector="sat9"', "controller.sat3 is fed by 0 connections"),
+    ('<ssd:Connector name="sat1" kind="input">\n            <ssc:Boolean/>',
+     '<ssd:Connector name="sat1" kind="input">\n            <ssc:Real/>', "SSD says input Real, FMU says input Boolean"),
+])
+def test_check_ssp_finds_broken_connections(built, tmp_path, old, new, problem):
+    ssp = _with_ssd(built["ssp"], tmp_path / "bad.ssp", lambda t: t.replace(old, new, 1))
+    problems = build_fmus.check_ssp(ssp)
+    assert any(problem in p for p in problems), problems
+
+
+@pytest.mark.parametrize("name", build_fmus.SSV_SCENARIOS)
+def test_ssv_values_come_from_the_scenario(core, name):
+    values = build_fmus.read_ssv(build_fmus.SSP_SRC / f"{name}.ssv")
+    assert values == build_fmus.scenario_values(name)
+    sc = core.scenarios.get(name)
+    assert (values["plant.q1_0"], values["plant.q2_0"], values["plant.q3_0"]) == sc.q0
+    assert values["plant.payload"] == sc.payload
+    assert (values["controller.s_max_move"], values["controller.s_max_slide"],
+            values["controller.s_max_lift"]) == sc.s_max
+    assert core.scenarios.SCENARIO_IDS[values["joystick.scenario"]] == name
+    assert type(values["joystick.scenario"]) is int and type(values["plant.payload"]) is float
+
+
+def test_fmu_defaults_are_the_install_scenario(built):
+    from fmpy import read_model_description
+
+    starts = {}
+    for comp, model in build_fmus.COMPONENTS.items():
+        for v in read_model_description(str(built[model])).modelVariables:
+            if v.causality == "parameter" and v.type != "String":
+                starts[f"{comp}.{v.name}"] = (float if v.type == "Real" else int)(v.start)
+    for key, value in build_fmus.scenario_values("install").items():
+        assert starts[key] == value, key
+
+
+def test_fmpy_parameter_set_keeps_types():
+    class Fake:
+        """Stands in for an fmpy component, recording what set_value sends."""
+        def __init__(self):
+            from types import SimpleNamespace as NS_
+            self.sent = []
+            self.variables = {n: NS_(type=t, valueReference=i) for i, (n, t) in
+                              enumerate((("b", "Boolean"), ("i", "Integer"), ("r", "Real")))}
+            self.fmu = NS_(setBoolean=lambda vr, v: self.sent.append(v[0]),
+                           setInteger=lambda vr, v: self.sent.append(v[0]),
+                           setReal=lambda vr, v: self.sent.append(v[0]))
+
+    ps = build_fmus.fmpy_parameter_set({"c.b": False, "c.i": 3, "c.r": 0.5})
+    fake = Fake()
+    for p in ps.parameters:
+        set_value(fake, p.name[2:], p.value)
+    assert fake.sent == [False, 3, 0.5]
+    with pytest.raises(ValueError, match="String"):
+        build_fmus.fmpy_parameter_set({"joystick.profile_file": "x.csv"})
+
+
+def test_install_runs_under_fmpy(built, core):
+    sc = core.scenarios.get("install")
+    ps = build_fmus.fmpy_parameter_set(build_fmus.scenario_values("install"))
+    res = simulate_ssp(str(built["ssp"]), stop_time=0.1, step_size=sc.step, parameter_set=ps)
+    assert len(res) == 100
+    for name in ("plant.x", "plant.y", "plant.theta", "plant.stop1", "controller.s", "controller.s_dot",
+                 "controller.x_ref", "controller.y_ref", "controller.theta_ref", "controller.lead"):
+        assert name in res.dtype.names
+    assert res.dtype["plant.sat1"] == np.bool_ and res.dtype["controller.lead"] == np.int32
+    q = np.column_stack([res["plant.q1"], res["plant.q2"], res["plant.q3"]])
+    assert np.abs(q - np.array(sc.q0)).max() < 1e-9       # the stick is at rest until 0.25 s
+
+
+@pytest.mark.parametrize("strategy", [0, 1])
+def test_lift_under_fmpy_equals_the_reference_simulation(built, core, strategy):
+    sc = core.scenarios.get("lift")
+    values = build_fmus.scenario_values("lift")
+    values["controller.strategy"] = strategy
+    res = simulate_ssp(str(built["ssp"]), stop_time=sc.stop_time, step_size=sc.step,
+                       parameter_set=build_fmus.fmpy_parameter_set(values))
+    ref = core.simulation.simulate("lift", strategy=strategy)
+    n = len(ref) - 1
+    assert len(res) == n
+    for f in ("q1", "q2", "q3", "x", "y", "theta"):
+        # fmpy's row labelled t holds the values at t + h
+        assert np.abs(res["plant." + f] - ref[f][1:]).max() < 1e-12, f
+    assert np.array_equal(res["plant.sat1"], ref["sat1"][1:])
+
+
+def test_embedded_profile_plays_in_a_bare_run(built, core, tmp_path):
+    prof = core.joystick.Profile.from_rows([(0.0, 3, 0.0, 1.0), (0.1, 3, 0.5, 0.8), (0.2, 3, 0.0, 0.8)])
+    csv = tmp_path / "p.csv"
+    prof.to_csv(csv)
+    fmu = build_fmus.embed_profile(built["WallMoJoystick"], csv, tmp_path / "J.fmu")
+    from fmpy.validation import validate_fmu
+    assert validate_fmu(str(fmu)) == []
+    res = simulate_fmu(str(fmu), stop_time=0.25, output_interval=0.01)
+    want = np.array([prof.sample(t) for t in res["time"]])
+    assert np.abs(res["alpha"] - want[:, 1]).max() < 1e-12 and (res["mode"] == 3).all()
+    ssp = build_fmus.embed_profile_in_ssp(built["ssp"], csv, tmp_path / "run.ssp")
+    values = build_fmus.scenario_values("lift")
+    values["joystick.scenario"] = 0
+    r = simulate_ssp(str(ssp), stop_time=0.05, step_size=1e-3, parameter_set=build_fmus.fmpy_parameter_set(values))
+    assert abs(r["joystick.alpha"][-1] - prof.sample(0.05)[1]) < 1e-12
+
+
+def test_embed_profile_refuses_a_bad_csv(built, tmp_path):
+    csv = tmp_path / "bad.csv"
+    csv.write_text("time,mode,alpha,knob\n0,3,0,1\n0.1,3,2,1\n")
+    with pytest.raises(ValueError, match=r"bad\.csv:3"):
+        build_fmus.embed_profile(built["WallMoJoystick"], csv, tmp_path / "J.fmu")
+
+
+LIBCOSIM_CHILD = textwrap.dedent('''
+    import json, sys
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
+    log_output_level(CosimLogLevel.ERROR)
+    ssp, values, stop = sys.argv[1], json.loads(sys.argv[2]), float(sys.argv[3])
+    ex = CosimExecution.from_ssp_file(ssp)
+    slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+    refs = {}
+    for name, i in slaves.items():
+        refs[name] = {v.name.decode(): v.reference for v in ex.slave_variables(i)}
+    for key, value in values.items():
+        comp, var = key.split(".")
+        i, vr = slaves[comp], refs[comp][var]
+        (ex.integer_initial_value if isinstance(value, int) else ex.real_initial_value)(i, vr, value)
+    obs = CosimObserver.create_last_value()
+    ex.add_observer(obs)
+    assert ex.simulate_until(int(round(stop * 1e9)))
+    names = ["q1", "q2", "q3", "x", "y", "theta"]
+    got = obs.last_real_values(slaves["plant"], [refs["plant"][n] for n in names])
+    print(json.dumps({"t": ex.status().current_time / 1e9, **dict(zip(names, got))}))
+''')
+
+
+def test_lift_runs_under_libcosim(built, core, tmp_path):
+    """libcosim reads the OSP annotation; its result agrees with the reference simulation."""
+    pytest.importorskip("libcosimpy")
+    script = tmp_path / "cosim_child.py"
+    script.write_text(LIBCOSIM_CHILD)
+    values = build_fmus.scenario_values("lift")
+    values["controller.strategy"] = 1
+    proc = subprocess.run([sys.executable, str(script), str(built["ssp"]), json.dumps(values), "0.25"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    ref = core.simulation.simulate("lift", strategy=1)
+    assert out["t"] == pytest.approx(0.25)
+    for f in ("q1", "q2", "q3", "x", "y", "theta"):
+        assert out[f] == pytest.approx(float(ref[f][-1]), abs=1e-9), f
