@@ -114,6 +114,12 @@ def step_error(current_time: float, step_size: float) -> Optional[str]:
     if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0):
         return f"communication step t = {current_time!r} s, h = {step_size!r} s: need finite t and h > 0 s"
     return None
+
+def report(slave: Fmi2Slave, msg: str) -> None:
+    """Log an error through FMI and also write it to stderr: pythonfmu drops log messages
+    unless the master instantiated with loggingOn, and fmpy's SSP master never does."""
+    slave.log(msg, status=Fmi2Status.error)
+    print(f"{slave.modelName} '{slave.instance_name}': error: {msg}", file=sys.stderr, flush=True)
 # ---- end of shared FMU helpers ----
 
 FMU_TAG = "plant"
@@ -201,7 +207,7 @@ class WallMoPlant(Fmi2Slave):
             except Exception as e:
                 self._failed = failure(e)
         if self._failed is not None:
-            self.log(self._failed, status=Fmi2Status.error)
+            report(self, self._failed)
 
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._failed is not None:
@@ -217,7 +223,7 @@ class WallMoPlant(Fmi2Slave):
                 return True
             except Exception as e:
                 msg = failure(e)
-        self.log(f"t = {current_time:g} s: {msg}", status=Fmi2Status.error)
+        report(self, f"t = {current_time:g} s: {msg}")
         return False
 
     def _get_fmu_state(self):
@@ -237,4 +243,4 @@ class WallMoPlant(Fmi2Slave):
                 self._publish(self._plant)
         except Exception as e:        # never raise (see failure()); refuse to step instead
             self._failed = f"cannot restore the FMU state: {failure(e)}"
-            self.log(self._failed, status=Fmi2Status.error)
+            report(self, self._failed)

@@ -221,3 +221,14 @@ def test_lift_runs_under_libcosim(built, core, tmp_path):
     assert out["t"] == pytest.approx(0.25)
     for f in ("q1", "q2", "q3", "x", "y", "theta"):
         assert out[f] == pytest.approx(float(ref[f][-1]), abs=1e-9), f
+
+
+def test_fmpy_ssp_run_with_a_bad_parameter_says_why(built, capfd):
+    """fmpy's SSP master instantiates without logging, so the slaves also write errors to stderr."""
+    values = build_fmus.scenario_values("install")
+    values["plant.payload"] = 200.0
+    with pytest.raises(Exception, match="discard"):
+        simulate_ssp(str(built["ssp"]), stop_time=0.01, step_size=1e-3,
+                     parameter_set=build_fmus.fmpy_parameter_set(values))
+    err = capfd.readouterr().err
+    assert "WallMoPlant 'plant': error: payload = 200.0 kg is outside the allowed range [40, 130] kg" in err
