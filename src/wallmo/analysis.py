@@ -78,7 +78,7 @@ def summary(r: np.ndarray, targets: dict[str, float] | None = None,
     pos, ang = path_error(r, p)
     mode = active_mode(r)
     out: dict[str, Any] = {
-        "duration_s": float(t[-1] - t[0]),
+        "duration_s": float(t[-1]),
         "max_path_error_mm": float(np.nanmax(pos)) * 1e3 if np.any(np.isfinite(pos)) else 0.0,
         "max_angle_error_mrad": float(np.nanmax(ang)) * 1e3 if np.any(np.isfinite(ang)) else 0.0,
         "leader_switches": leader_switches(r),

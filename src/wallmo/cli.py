@@ -1,0 +1,240 @@
+"""The ``wallmo`` command: build, check, run, compare and plot WallMo scenarios.
+
+    wallmo run [SCENARIO] [--strategy nominal|paper] [--step H] [--stop-time T] [--out DIR]
+    wallmo compare SCENARIO [--step H] [--out DIR]
+    wallmo check FILE.ssp
+    wallmo build [--force]
+    wallmo scenarios
+
+Errors are one line on stderr and a non-zero exit status, never a traceback.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any, Sequence
+
+from . import scenarios
+from .controller import STRATEGIES
+
+#: Summary rows shown, with their labels.
+SUMMARY_ROWS = [
+    ("max_path_error_mm", "max path error [mm]"),
+    ("max_angle_error_mrad", "max angle error [mrad]"),
+    ("lift_time_0.3m_s", "Lift: time to y0 + 0.3 m [s]"),
+    ("duration_s", "duration [s]"),
+    ("moving_time_s", "time moving (s_dot != 0) [s]"),
+    ("time_at_limit_1_s", "time at torque limit, joint 1 [s]"),
+    ("time_at_limit_2_s", "time at torque limit, joint 2 [s]"),
+    ("time_at_limit_3_s", "time at torque limit, joint 3 [s]"),
+    ("end_stop_1_s", "time at an end stop, joint 1 [s]"),
+    ("end_stop_2_s", "time at an end stop, joint 2 [s]"),
+    ("end_stop_3_s", "time at an end stop, joint 3 [s]"),
+    ("leader_switches", "leader switches"),
+    ("nan_values", "NaN values"),
+    ("target_miss_mm", "install: panel top from its rail target [mm]"),
+    ("final_theta_mrad", "install: final panel angle [mrad]"),
+    ("targets_hit", "install: targets hit (1.5 mm, 1 mrad)"),
+]
+
+
+class CliError(Exception):
+    """A user-facing error: printed as one line, exit status 1."""
+
+
+def _fmt(v: Any) -> str:
+    if isinstance(v, bool):
+        return "yes" if v else "NO"
+    if isinstance(v, float):
+        if math.isinf(v):
+            return "never"
+        return f"{v:.4g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
+    return str(v)
+
+
+def format_summary(summaries: dict[str, dict[str, Any]]) -> str:
+    """A table: one row per figure of merit, one column per strategy."""
+    names = list(summaries)
+    rows = [(label, [summaries[n].get(key) for n in names]) for key, label in SUMMARY_ROWS
+            if any(key in summaries[n] for n in names)]
+    w0 = max(len(r[0]) for r in rows)
+    widths = [max(len(n), *(len(_fmt(r[1][k])) for r in rows)) for k, n in enumerate(names)]
+    lines = [" " * w0 + "  " + "  ".join(n.rjust(w) for n, w in zip(names, widths))]
+    for label, vals in rows:
+        lines.append(label.ljust(w0) + "  " + "  ".join(
+            ("-" if v is None else _fmt(v)).rjust(w) for v, w in zip(vals, widths)))
+    return "\n".join(lines)
+
+
+def _scenario_params(args: argparse.Namespace) -> dict[str, Any]:
+    params: dict[str, Any] = {}
+    if args.payload is not None:
+        params["payload"] = args.payload
+    if args.s_max is not None:
+        params["s_max"] = args.s_max
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise CliError(f"--set {item!r}: expected NAME=VALUE")
+        try:
+            params[key] = json.loads(value)
+        except ValueError:
+            params[key] = value
+    return params
+
+
+def _ssp_path(args: argparse.Namespace) -> Path:
+    if args.ssp:
+        return Path(args.ssp)
+    from .system.project import ensure_built
+    return ensure_built()["ssp"]
+
+
+def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
+    from .analysis import time_to_reach
+    from .system.run import run_fmpy
+
+    ssp = _ssp_path(args)
+    params = _scenario_params(args)
+    runs = {}
+    for strategy in strategies:
+        run = run_fmpy(ssp, args.scenario, strategy, step=args.step, stop_time=args.stop_time,
+                       **params)
+        if args.scenario == "lift":
+            run.summary["lift_time_0.3m_s"] = time_to_reach(run.data, "y", 0.3)
+        runs[strategy] = run
+    return runs
+
+
+def _write_outputs(runs, out: Path, scenario: str) -> list[Path]:
+    from .system.plots import plot_joints, plot_tracking
+    from .system.run import write_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, run in runs.items():
+        csv = out / ("results.csv" if len(runs) == 1 else f"results_{name}.csv")
+        written.append(write_csv(run.data, csv))
+    data = {name: run.data for name, run in runs.items()}
+    label = f"{scenario} ({', '.join(runs)})"
+    written.append(Path(plot_tracking(data, str(out / "tracking.png"), f"{label}: y against y_ref")))
+    written.append(Path(plot_joints(data, str(out / "joints.png"), f"{label}: joints at their limits")))
+    summary_path = out / "summary.json"
+    summary_path.write_text(json.dumps({n: r.summary for n, r in runs.items()}, indent=1,
+                                       sort_keys=True, default=str) + "\n")
+    written.append(summary_path)
+    return written
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    runs = _run_all(args, [args.strategy])
+    print(f"{args.scenario}, strategy {args.strategy}, step {runs[args.strategy].step:g} s, "
+          f"fmpy master")
+    print(format_summary({n: r.summary for n, r in runs.items()}))
+    for p in _write_outputs(runs, Path(args.out), args.scenario):
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    runs = _run_all(args, list(STRATEGIES.values()))
+    print(f"{args.scenario}: {', '.join(runs)}, step {next(iter(runs.values())).step:g} s, fmpy master")
+    print(format_summary({n: r.summary for n, r in runs.items()}))
+    for p in _write_outputs(runs, Path(args.out), args.scenario):
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    from .system.ssp import check_ssp
+
+    path = Path(args.ssp_file)
+    if not path.is_file():
+        raise CliError(f"{path}: no such file")
+    try:
+        problems = check_ssp(path)
+    except (OSError, ValueError, KeyError) as e:
+        raise CliError(f"{path}: cannot read the SSP: {e}") from None
+    for p in problems:
+        print(f"{path}: {p}")
+    print(f"{path}: {len(problems)} problem(s)")
+    return 1 if problems else 0
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    from .system.project import ensure_built
+
+    for p in ensure_built(force=args.force).values():
+        print(p)
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    import inspect
+
+    for name, builder in scenarios.BUILDERS.items():
+        sig = inspect.signature(builder)
+        params = ", ".join(f"{k}={v.default!r}" for k, v in sig.parameters.items())
+        print(f"{name}: {params}")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="wallmo", description=__doc__.split("\n\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def scenario_options(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--step", type=float, help="communication step [s] (default: the scenario's, 1 ms)")
+        p.add_argument("--stop-time", type=float, help="stop time [s] (default: the scenario's)")
+        p.add_argument("--payload", type=float, help="mass of link 3 with its glass [kg] (default 90)")
+        p.add_argument("--s-max", type=float, help="the primitive's maximum path speed [m/s or rad/s]")
+        p.add_argument("--set", action="append", metavar="NAME=VALUE",
+                       help="any other scenario parameter (see `wallmo scenarios`)")
+        p.add_argument("--ssp", help="run this SSP file instead of building build/WallMo.ssp")
+        p.add_argument("--out", default="out", help="output folder (default: out/)")
+
+    run = sub.add_parser("run", help="run a scenario: summary, results.csv and plots")
+    run.add_argument("scenario", nargs="?", default=scenarios.DEFAULT_SCENARIO,
+                     help=f"one of {', '.join(scenarios.BUILDERS)} (default: {scenarios.DEFAULT_SCENARIO})")
+    run.add_argument("--strategy", default="nominal", choices=list(STRATEGIES.values()))
+    scenario_options(run)
+    run.set_defaults(func=cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="run a scenario with every strategy, side by side")
+    cmp_.add_argument("scenario", help=f"one of {', '.join(scenarios.BUILDERS)}")
+    scenario_options(cmp_)
+    cmp_.set_defaults(func=cmd_compare)
+
+    chk = sub.add_parser("check", help="check an SSP before running it")
+    chk.add_argument("ssp_file")
+    chk.set_defaults(func=cmd_check)
+
+    bld = sub.add_parser("build", help="build the FMUs and build/WallMo.ssp if anything changed")
+    bld.add_argument("--force", action="store_true")
+    bld.set_defaults(func=cmd_build)
+
+    lst = sub.add_parser("scenarios", help="list the scenarios and their parameters")
+    lst.set_defaults(func=cmd_scenarios)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from .system.project import ProjectError
+    from .system.run import RunError
+
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (CliError, RunError, ProjectError, ValueError, OSError) as e:
+        print(f"wallmo: error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("wallmo: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,170 @@
+"""Run the WallMo SSP under fmpy's co-simulation master and bring the result into wallmo's form.
+
+fmpy facts this module handles (fmpy 0.3.32, measured):
+
+* ``simulate_ssp`` ignores the SSD's ParameterBindings: the parameter set is
+  built here, with typed values (:func:`wallmo.system.ssp.fmpy_parameter_set`);
+* it cannot set String parameters: a custom joystick profile is embedded in a
+  per-run copy of the SSP's joystick FMU;
+* it adds up the time step by step and runs while ``time < stop_time``: we ask
+  for (n - 1/2) steps' worth so that exactly n steps are taken;
+* the row it labels t holds the values at t + h: :func:`align_fmpy` relabels.
+  fmpy records no row for the initial values, so an aligned result starts at
+  t = h.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import scenarios
+from ..analysis import summary
+from ..controller import STRATEGY_IDS, strategy_name
+from ..simulation import DTYPE, FIELDS
+from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, scenario_values
+
+#: Source connector of every result field: (component, variable).
+SOURCES: dict[str, tuple[str, str]] = {
+    **{f"{s}{i}": ("plant", f"{s}{i}") for s in ("q", "qd", "tau", "sat", "stop") for i in (1, 2, 3)},
+    "x": ("plant", "x"), "y": ("plant", "y"), "theta": ("plant", "theta"),
+    **{k: ("controller", k) for k in ("x_ref", "y_ref", "theta_ref", "s", "s_dot", "lead")},
+    **{k: ("joystick", k) for k in ("mode", "alpha", "knob")},
+}
+
+
+class RunError(RuntimeError):
+    """A run that could not be done; the message is for the user, one line."""
+
+
+@dataclass
+class Run:
+    """One co-simulation run: its inputs, aligned result and summary."""
+
+    scenario: str
+    strategy: str
+    master: str
+    step: float
+    stop_time: float
+    params: dict[str, Any]
+    data: np.ndarray
+    summary: dict[str, Any] = field(default_factory=dict)
+    messages: str = ""
+
+
+def align_fmpy(raw: np.ndarray, step: float) -> np.ndarray:
+    """fmpy's result as a wallmo result: row k (labelled k h by fmpy) is at (k + 1) h."""
+    out = np.zeros(len(raw), DTYPE)
+    out["time"] = (np.arange(len(raw)) + 1) * step
+    names = set(raw.dtype.names)
+    for f, (comp, var) in SOURCES.items():
+        key = f"{comp}.{var}"
+        if key not in names:
+            raise RunError(f"fmpy's result has no column {key}: is the SSP a WallMo SSP?")
+        out[f] = raw[key]
+    return out
+
+
+def parameter_values(scenario: str, strategy: str | int, **params: Any) -> dict[str, Any]:
+    """Typed 'component.variable' values for a run of ``scenario`` (see scenarios.get)."""
+    values = scenario_values(scenario, **params)
+    values["controller.strategy"] = STRATEGY_IDS[strategy_name(strategy)]
+    return values
+
+
+def needs_embedded_profile(scenario: str, params: dict[str, Any]) -> bool:
+    """Whether the joystick FMU must play a profile other than its built-in one."""
+    return scenario not in scenarios.SCENARIO_IDS.values() or bool(params)
+
+
+def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
+             strategy: str | int = "nominal", step: float | None = None,
+             stop_time: float | None = None, check: bool = True, **params: Any) -> Run:
+    """Run ``scenario`` on the packed SSP under fmpy's master; return the aligned result.
+
+    ``params`` are the scenario's parameters (e.g. ``payload=130``); ``step``
+    [s] and ``stop_time`` [s] default to the scenario's.  The SSP is checked
+    first (fmpy silently runs a broken one).
+    """
+    from fmpy.fmi1 import FMICallException
+    from fmpy.ssp.simulation import simulate_ssp
+
+    ssp = Path(ssp)
+    if not ssp.is_file():
+        raise RunError(f"{ssp}: no such SSP file")
+    if check:
+        problems = check_ssp(ssp)
+        if problems:
+            raise RunError(f"{ssp} is inconsistent: " + "; ".join(problems))
+    if step is not None:
+        params["step"] = step
+    if stop_time is not None:
+        params["stop_time"] = stop_time
+    try:
+        sc = scenarios.get(scenario, **params)
+        values = parameter_values(scenario, strategy, **params)
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    n = int(round(sc.stop_time / sc.step))
+    if n < 1:
+        raise RunError(f"stop time {sc.stop_time} s is shorter than one step of {sc.step} s")
+    messages = io.StringIO()
+    with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
+        run_ssp = ssp
+        if needs_embedded_profile(scenario, params):
+            csv = Path(tmp) / "profile.csv"
+            sc.profile.to_csv(csv)
+            run_ssp = embed_profile_in_ssp(ssp, csv, Path(tmp) / "run.ssp")
+        try:
+            with contextlib.redirect_stderr(messages):
+                raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
+                                   parameter_set=fmpy_parameter_set(values))
+        except FMICallException as e:
+            detail = messages.getvalue().strip().splitlines()
+            raise RunError(f"{detail[-1] if detail else e} ({e})") from None
+    if len(raw) != n:
+        raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
+    data = align_fmpy(raw, sc.step)
+    return Run(scenario, strategy_name(strategy), "fmpy", sc.step, sc.stop_time, dict(params), data,
+               summary(data, sc.targets), messages.getvalue())
+
+
+def write_csv(data: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write a result as CSV with fmpy's writer, atomically (temporary file renamed into place).
+
+    Booleans are written as 0/1 so that fmpy's reader reads them back.
+    """
+    from fmpy.util import write_csv as fmpy_write_csv
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = data.astype([(n, np.int8 if data.dtype[n].kind == "b" else data.dtype[n])
+                       for n in data.dtype.names])
+    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        fmpy_write_csv(tmp, out)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> np.ndarray:
+    """Read a result CSV (see :func:`write_csv`) back into a wallmo structured array."""
+    from fmpy.util import read_csv as fmpy_read_csv
+
+    raw = fmpy_read_csv(path)
+    out = np.zeros(raw.shape, DTYPE)
+    for f in FIELDS:
+        out[f] = raw[f]
+    return out
