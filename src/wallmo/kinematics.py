@@ -34,6 +34,8 @@ def joint3_origin(x: float, y: float, theta: float, p: RobotParams = DEFAULT) ->
 
 def check_joint_limits(q: Sequence[float], p: RobotParams = DEFAULT, tol: float = 1e-12) -> None:
     """Raise ValueError naming the joint and value if q is outside Table 3's range."""
+    if len(q) != 3:
+        raise ValueError(f"expected 3 joint values (q1 rad, q2 m, q3 rad), got {len(q)}: {tuple(q)!r}")
     for i, (qi, lo, hi) in enumerate(zip(q, p.q_min, p.q_max)):
         if not math.isfinite(qi):
             raise ValueError(f"{JOINT_NAMES[i]} = {qi!r} {JOINT_UNITS[i]} is not a finite number")

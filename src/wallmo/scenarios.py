@@ -144,6 +144,9 @@ def install(q0=INSTALL_Q0, payload=DEFAULT.m3, s_max=OPERATOR_S_MAX, step=STEP,
     q0 = tuple(float(v) for v in q0)
     check_joint_limits(q0, DEFAULT)
     s_max = tuple(float(v) for v in s_max)
+    if len(s_max) != 3 or not all(v > 0 and math.isfinite(v) for v in s_max):
+        raise ValueError(f"install: s_max = {s_max!r} must be 3 speeds > 0 "
+                         "(Move m/s, Slide rad/s, Lift m/s)")
     x0, y0, th0 = forward(q0, DEFAULT)
     y_slid = y0 + 2 * DEFAULT.delta_y * (1.0 - math.cos(th0))
     rows: list = [(0.0, 1, 0.0, 1.0)]
@@ -186,4 +189,8 @@ def get(name: str, **params: Any) -> Scenario:
     if unknown:
         raise ValueError(f"scenario {name!r} has no parameter(s) {', '.join(unknown)}; "
                          f"known: {', '.join(allowed)}")
-    return builder(**params)
+    try:
+        return builder(**params)
+    except TypeError as e:   # a value of the wrong kind, e.g. q0=3 or s_max="fast"
+        raise ValueError(f"scenario {name!r}: a parameter has a value of the wrong type "
+                         f"({', '.join(f'{k}={v!r}' for k, v in params.items())}): {e}") from None
