@@ -6,9 +6,10 @@
 Outputs in ``build/``: WallMoPlant.fmu, WallMoController.fmu, WallMoJoystick.fmu
 and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv).
 
-* Each FMU bundles a copy of the plain-numpy core (``src/wallmo`` without
-  ``cli.py`` and the ``cosim``/``system`` subpackages) in
-  ``resources/_wallmo_core``; the slaves import it under a private name.
+* Each FMU bundles the slaves' shared helpers ``fmus/common/wallmo_fmu_support.py``
+  (in ``resources/``, beside the slave script) and a copy of the plain-numpy core
+  (``src/wallmo`` without ``cli.py`` and the ``cosim``/``system`` subpackages) in
+  ``resources/_wallmo_core``; the slaves import both under private names.
 * Deterministic: zip entries sorted with fixed timestamps, the GUID derived
   from a hash of the inputs, no generation date.  An artefact is rebuilt only
   when the hash of its inputs (stored in ``build/.wallmo_build.json``) changes.
@@ -46,10 +47,12 @@ SLAVES = {
     "WallMoController": ROOT / "fmus" / "controller" / "wallmo_controller.py",
     "WallMoJoystick": ROOT / "fmus" / "joystick" / "wallmo_joystick.py",
 }
+#: Helpers shared by the slaves: bundled beside the slave script (resources/) in every FMU.
+SUPPORT = ROOT / "fmus" / "common" / "wallmo_fmu_support.py"
 #: Scenarios that get a .ssv parameter set.
 SSV_SCENARIOS = ("lift", "slide", "move", "install")
 SSP_NAME = "WallMo.ssp"
-CORE_DIR = "_wallmo_core"          # must equal CORE_DIR in the slaves
+CORE_DIR = "_wallmo_core"          # must equal CORE_DIR in fmus/common/wallmo_fmu_support.py
 STATE_FILE = ".wallmo_build.json"
 
 #: Core files and folders never bundled: they import fmpy or other host-only packages.
@@ -130,7 +133,7 @@ def load_core(core_src: Path = CORE_SRC):
 def load_slave(model: str):
     """The slave module of ``model`` imported privately (needs pythonfmu, not the core)."""
     path = SLAVES[model]
-    tag = hashlib.sha256(path.read_bytes()).hexdigest()[:12]
+    tag = _digest([path.read_bytes(), SUPPORT.read_bytes()])[:12]
     return _import_private(f"_wallmo_slave_{path.stem}_{tag}", path)
 
 
@@ -210,7 +213,7 @@ def _pythonfmu_version() -> str:
 
 def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
     """Hash of everything an FMU is built from."""
-    chunks = [model.encode(), SLAVES[model].read_bytes(), Path(__file__).read_bytes(),
+    chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), Path(__file__).read_bytes(),
               _pythonfmu_version().encode()]
     for rel, data in core_files(core_src):
         chunks += [rel.encode(), data]
@@ -238,9 +241,10 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         # pythonfmu's builder imports the script by module name and edits sys.path:
         # run it in a fresh interpreter so repeated builds never see a stale module.
         code = ("import sys; from pythonfmu import FmuBuilder; "
-                "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=[sys.argv[3]], "
+                "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[3:], "
                 "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-        proc = subprocess.run([sys.executable, "-c", code, str(SLAVES[model]), str(raw), str(core_dir)],
+        proc = subprocess.run([sys.executable, "-c", code, str(SLAVES[model]), str(raw), str(core_dir),
+                               str(SUPPORT)],
                               cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0 or not raw.is_file():
             raise RuntimeError(f"pythonfmu failed to build {model}:\n{proc.stdout}\n{proc.stderr}")

@@ -1,10 +1,8 @@
 """build_fmus: valid, self-contained, deterministic and incremental FMUs."""
 from __future__ import annotations
 
-import re
 import shutil
 import zipfile
-from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -98,13 +96,16 @@ def test_core_with_host_only_import_is_refused(tmp_path):
     assert not any(rel.startswith(("cli", "cosim")) for rel, _ in build_fmus.core_files(core))
 
 
-def _block(path: Path) -> str:
-    text = path.read_text()
-    m = re.search(r"# ---- shared FMU helpers.*?# ---- end of shared FMU helpers ----", text, re.S)
-    assert m, path
-    return m.group(0)
+@pytest.mark.parametrize("model", MODELS)
+def test_shared_helpers_are_bundled_beside_the_slave(built, model):
+    with zipfile.ZipFile(built[model]) as zf:
+        assert zf.read("resources/wallmo_fmu_support.py") == build_fmus.SUPPORT.read_bytes()
+        assert f"resources/{build_fmus.SLAVES[model].name}" in zf.namelist()
 
 
-def test_shared_helper_block_is_identical_in_the_three_slaves():
-    blocks = {model: _block(path) for model, path in build_fmus.SLAVES.items()}
-    assert len(set(blocks.values())) == 1
+def test_shared_helpers_are_an_fmu_input(tmp_path, monkeypatch):
+    before = {model: build_fmus.fmu_inputs_hash(model) for model in MODELS}
+    changed = tmp_path / build_fmus.SUPPORT.name
+    changed.write_bytes(build_fmus.SUPPORT.read_bytes() + b"\n# changed\n")
+    monkeypatch.setattr(build_fmus, "SUPPORT", changed)
+    assert all(build_fmus.fmu_inputs_hash(model) != before[model] for model in MODELS)

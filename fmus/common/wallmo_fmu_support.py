@@ -1,0 +1,214 @@
+"""Helpers shared by the three WallMo FMU slaves (the one copy; build_fmus.py bundles it).
+
+build_fmus.py puts this file into each FMU's resources/, beside the slave script.
+Each slave loads it with the five-line stub at its top:
+
+* the file is the one beside the slave (in an FMU), else ``fmus/common/`` (source tree);
+* the module name is private, ``_wallmo_fmu_support_<hash of the file's path and
+  content>``: never a plain ``import``, since pythonfmu puts every FMU's resources/
+  on the one sys.path and another FMU in the process (maybe from another build,
+  or the project's own copy loaded by build_fmus) may hold a different copy;
+* ``globals().get("_M")`` first: pythonfmu 0.7.0 finds the slave class by running
+  the slave file again inside the already imported module's namespace, whose
+  ``__file__`` may point into an unzip folder that is gone by then.
+
+Besides the helpers (Var, declare, load_core, range_error, first_error, failure,
+step_error, report) this holds the FMI glue the slaves share: WallMoSlave
+(parameter check at exit_initialization_mode, input and step checks in
+do_step) and CoreStateSlave (FMU state get/set of a core object).
+"""
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import math
+import sys
+from pathlib import Path
+from typing import Any, NamedTuple, Optional
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu.enums import Fmi2Status
+
+#: Folder of the bundled core inside the FMU's resources (never named ``wallmo``:
+#: pythonfmu puts resources/ on the host's sys.path).
+CORE_DIR = "_wallmo_core"
+
+
+class Var(NamedTuple):
+    """One FMU variable: the single place for its type, causality, unit, range and description."""
+
+    name: str
+    type: str  #: "Real", "Integer", "Boolean" or "String"
+    causality: str  #: "parameter", "input" or "output"
+    description: str
+    unit: Optional[str] = None  #: unit symbol (FMI UnitDefinitions name), Real only
+    min: Optional[float] = None  #: inclusive lower bound, or None
+    max: Optional[float] = None  #: inclusive upper bound, or None
+
+
+_VAR_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
+
+
+def declare(slave: Fmi2Slave, variables: tuple[Var, ...]) -> None:
+    """Register ``variables`` with pythonfmu (attributes of the same name must exist).
+
+    Parameters are fixed; Integer/Boolean variables are discrete; outputs are
+    initial=exact, so their start value is the attribute's value now.
+    """
+    for v in variables:
+        kw: dict[str, Any] = {"causality": getattr(Fmi2Causality, v.causality), "description": v.description}
+        if v.causality == "parameter":
+            kw["variability"] = Fmi2Variability.fixed
+        elif v.type in ("Integer", "Boolean"):
+            kw["variability"] = Fmi2Variability.discrete
+        if v.causality == "output":
+            kw["initial"] = Fmi2Initial.exact
+        slave.register_variable(_VAR_TYPES[v.type](v.name, **kw))
+
+
+def load_core(resources: str, fmu: str):
+    """The core bundled in ``resources/_wallmo_core``, imported under a private name.
+
+    The name ``_wallmo_core_<fmu>_<bundle id>`` never collides with the host's
+    ``wallmo`` (which sys.modules would otherwise hand out silently), nor with
+    another build of the core.
+    """
+    root = Path(resources) / CORE_DIR
+    bundle_id = (root / "BUNDLE_ID").read_text(encoding="utf-8").strip()
+    name = f"_wallmo_core_{fmu}_{bundle_id}"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            name, root / "__init__.py", submodule_search_locations=[str(root)])
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+            for sub in sorted(p.stem for p in root.glob("*.py") if p.stem != "__init__"):
+                importlib.import_module(f"{name}.{sub}")  # eager: the unzip folder may go away
+        except BaseException:
+            for key in [k for k in sys.modules if k == name or k.startswith(name + ".")]:
+                del sys.modules[key]
+            raise
+    return sys.modules[name]
+
+
+def range_error(v: Var, value: Any) -> Optional[str]:
+    """A message naming variable, value and allowed range if ``value`` is not allowed, else None."""
+    unit = f" {v.unit}" if v.unit else ""
+    if v.type in ("Real", "Integer") and not math.isfinite(value):
+        return f"{v.name} = {value!r}{unit} is not a finite number"
+    lo = -math.inf if v.min is None else v.min
+    hi = math.inf if v.max is None else v.max
+    if v.type in ("Real", "Integer") and not lo <= value <= hi:
+        return f"{v.name} = {value!r}{unit} is outside the allowed range [{lo:g}, {hi:g}]{unit}"
+    return None
+
+
+def first_error(slave: Fmi2Slave, variables: tuple[Var, ...], causality: str) -> Optional[str]:
+    """The first range_error among the variables of ``causality``, or None."""
+    for v in variables:
+        if v.causality == causality:
+            msg = range_error(v, getattr(slave, v.name))
+            if msg:
+                return msg
+    return None
+
+
+def failure(e: Exception) -> str:
+    """Log text of an exception caught in an FMI call (slaves never let one escape:
+    pythonfmu 0.7.0 turns it into fmi2Fatal and then frees its Python objects twice in
+    fmi2FreeInstance, which corrupts the host interpreter)."""
+    return str(e) if isinstance(e, ValueError) else f"internal error: {type(e).__name__}: {e}"
+
+
+def step_error(current_time: float, step_size: float) -> Optional[str]:
+    """A message if (current_time, step_size) is not a valid communication step, else None."""
+    if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size > 0):
+        return f"communication step t = {current_time!r} s, h = {step_size!r} s: need finite t and h > 0 s"
+    return None
+
+
+def report(slave: Fmi2Slave, msg: str) -> None:
+    """Log an error through FMI and also write it to stderr: pythonfmu drops log messages
+    unless the master instantiated with loggingOn, and fmpy's SSP master never does."""
+    slave.log(msg, status=Fmi2Status.error)
+    print(f"{slave.modelName} '{slave.instance_name}': error: {msg}", file=sys.stderr, flush=True)
+
+
+class WallMoSlave(Fmi2Slave):
+    """FMI glue common to the WallMo slaves, around one core object ``self._model``.
+
+    A subclass calls ``super().__init__(fmu_tag, variables, **kwargs)`` (this loads
+    ``self._core`` and the table ``self._vars``), sets its variables' attributes,
+    calls ``self._declare()`` and defines
+
+    * ``_make()``: the core object from the parameter values (raises ValueError on bad ones),
+    * ``_publish(model)``: copies the core object's outputs to the output attributes,
+    * ``_advance(t, h)``: advances ``self._model`` over the step [t, t + h] and publishes.
+
+    No FMI call ever raises (see failure()): a bad parameter is reported at
+    exit_initialization_mode and then every do_step discards; a bad input or step
+    makes that do_step discard.
+    """
+
+    def __init__(self, fmu_tag: str, variables, **kwargs):
+        super().__init__(**kwargs)
+        self._core = load_core(self.resources, fmu_tag)
+        self._vars: tuple[Var, ...] = variables(self._core)
+        self._model = None
+        self._failed: Optional[str] = None
+
+    def _declare(self) -> None:
+        """Publish the default core object's outputs (the start values) and register the variables."""
+        self._publish(self._make())
+        declare(self, self._vars)
+
+    def exit_initialization_mode(self):
+        self._failed = first_error(self, self._vars, "parameter")
+        if self._failed is None:
+            try:
+                self._model = self._make()
+                self._publish(self._model)
+            except Exception as e:
+                self._failed = failure(e)
+        if self._failed is not None:
+            report(self, self._failed)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        if self._failed is not None:
+            msg = f"initialisation failed: {self._failed}"
+        elif self._model is None:
+            msg = "do_step called before exit_initialization_mode"
+        else:
+            msg = first_error(self, self._vars, "input") or step_error(current_time, step_size)
+        if msg is None:
+            try:
+                self._advance(current_time, step_size)
+                return True
+            except Exception as e:
+                msg = failure(e)
+        report(self, f"t = {current_time:g} s: {msg}")
+        return False
+
+
+class CoreStateSlave(WallMoSlave):
+    """A WallMoSlave whose FMU state also holds the core object's ``get_state()``."""
+
+    def _get_fmu_state(self):
+        state = super()._get_fmu_state()
+        state["_core_state"] = None if self._model is None else [float(v) for v in self._model.get_state()]
+        return state
+
+    def _set_fmu_state(self, state):
+        state = dict(state)
+        core_state = state.pop("_core_state", None)
+        try:
+            super()._set_fmu_state(state)
+            if core_state is not None:
+                if self._model is None:
+                    self._model = self._make()
+                self._model.set_state(tuple(core_state))
+                self._publish(self._model)
+        except Exception as e:        # never raise (see failure()); refuse to step instead
+            self._failed = f"cannot restore the FMU state: {failure(e)}"
+            report(self, self._failed)
