@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -30,17 +31,23 @@ CHILD = textwrap.dedent('''
 
     sys.meta_path.insert(0, Block())
     import fmpy
-    out = {"attempts": attempts, "results": {}, "dirs": {}}
+    out = {"attempts": attempts, "results": {}, "dirs": {}, "slaves": {}}
     for fmu in fmus:
         model = fmu.rsplit("/", 1)[-1][:-4]
         unzip = fmpy.extract(fmu, f"{work}/{model}")
         res = fmpy.simulate_fmu(unzip, stop_time=0.02, output_interval=0.001)
         out["results"][model] = {n: [float(v) for v in res[n]] for n in res.dtype.names}
         out["dirs"][model] = str(unzip)
+        with open(f"{unzip}/resources/slavemodule.txt") as f:
+            slave = sys.modules[f.read().strip()]
+        out["slaves"][model] = [slave.__file__, slave._M.__name__, slave._M.__file__, slave.Var is slave._M.Var]
     out["attempts"] = attempts
     out["wallmo_loaded"] = sorted(n for n in sys.modules if n == "wallmo" or n.startswith("wallmo."))
     out["cores"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
                     if n.startswith("_wallmo_core_")}
+    out["supports"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
+                       if n.startswith("_wallmo_fmu_support_")}
+    out["plain_support"] = "wallmo_fmu_support" in sys.modules
     out["pythonfmu"] = sys.modules["pythonfmu"].__file__
     print(json.dumps(out))
 ''')
@@ -62,6 +69,14 @@ def test_fmus_run_where_the_project_is_not_importable(built, tmp_path):
         assert mine, out["cores"]
         for name, file in mine.items():
             assert file and Path(file).resolve().is_relative_to(Path(unzip).resolve() / "resources"), (name, file)
+    # the slave and its shared helpers (under a private name) are the FMU's own copies
+    for model, (slave_file, support_name, support_file, same_var) in out["slaves"].items():
+        resources = Path(out["dirs"][model]).resolve() / "resources"
+        assert Path(slave_file).resolve().parent == resources, (model, slave_file)
+        assert Path(support_file).resolve() == resources / "wallmo_fmu_support.py", (model, support_file)
+        assert out["supports"][support_name] == support_file and same_var
+    assert len(out["supports"]) == len(out["slaves"]) and not out["plain_support"]
+    assert not any(Path(f).resolve().is_relative_to(build_fmus.ROOT) for f in out["supports"].values())
     assert str(tmp_path) in out["pythonfmu"]       # even pythonfmu is the FMU's bundled copy
     plant = out["results"]["WallMoPlant"]
     assert max(plant["q2"]) - min(plant["q2"]) < 1e-9
@@ -78,3 +93,20 @@ def test_fmu_ignores_the_hosts_wallmo(built, tmp_path):
     assert cores and all(m.Plant is not wallmo.plant.Plant for m in cores)
     assert all(Path(m.__file__).resolve() != host_file for m in cores)
     assert sys.modules["wallmo.plant"] is wallmo.plant
+    # nor the project's copy of the shared helpers, loaded here by build_fmus
+    project_support = build_fmus.load_slave("WallMoPlant")._M
+    assert Path(project_support.__file__).resolve() == build_fmus.SUPPORT.resolve()
+    fmu_support = sys.modules["wallmo_plant"]._M
+    assert fmu_support is not project_support and fmu_support.__name__ != project_support.__name__
+    assert Path(fmu_support.__file__).resolve().parent.name == "resources"
+    assert "wallmo_fmu_support" not in sys.modules
+
+
+def test_fmu_instantiates_after_an_earlier_unzip_folder_is_gone(built, tmp_path):
+    # pythonfmu imports a slave module once per process, then reruns its file in that module
+    # to find the class: the stub must not read the (maybe deleted) folder it came from.
+    first = fmpy.extract(str(built["WallMoJoystick"]), str(tmp_path / "first"))
+    fmpy.simulate_fmu(first, stop_time=0.01, output_interval=0.001)
+    shutil.rmtree(first)
+    res = fmpy.simulate_fmu(str(built["WallMoJoystick"]), stop_time=0.01, output_interval=0.001)
+    assert np.isfinite(res["alpha"]).all()
