@@ -1,14 +1,14 @@
 """Helpers shared by the three WallMo FMU slaves (the one copy; build_fmus.py bundles it).
 
 build_fmus.py puts this file into each FMU's resources/, beside the slave script.
-Each slave loads it with the five-line stub at its top:
+Each slave loads it with the small ``_support()`` loader at its top:
 
 * the file is the one beside the slave (in an FMU), else ``fmus/common/`` (source tree);
 * the module name is private, ``_wallmo_fmu_support_<hash of the file's path and
   content>``: never a plain ``import``, since pythonfmu puts every FMU's resources/
   on the one sys.path and another FMU in the process (maybe from another build,
   or the project's own copy loaded by build_fmus) may hold a different copy;
-* ``globals().get("_M")`` first: pythonfmu 0.7.0 finds the slave class by running
+* ``globals().get("_SUPPORT")`` first: pythonfmu 0.7.0 finds the slave class by running
   the slave file again inside the already imported module's namespace, whose
   ``__file__`` may point into an unzip folder that is gone by then.
 

@@ -8,11 +8,25 @@ are harmless.  Defaults give the install scenario.
 """
 from __future__ import annotations
 
-import importlib.util as _iu; from pathlib import Path; from sys import modules as _mods  # noqa: E702 (see fmus/common)
-_F = Path(__file__).with_name("wallmo_fmu_support.py"); _F = _F if _F.is_file() else _F.parents[1] / "common" / _F.name
-_M = globals().get("_M") or _mods.get(_N := "_wallmo_fmu_support_" + _iu.source_hash(bytes(_F) + _F.read_bytes()).hex())
-if _M is None: (_S := _iu.spec_from_file_location(_N, _F)).loader.exec_module(_M := _iu.module_from_spec(_S))
-Var, CoreStateSlave = _mods.setdefault(_N, _M).Var, _M.CoreStateSlave
+import importlib.util
+import sys
+from pathlib import Path
+
+
+def _support():
+    """This FMU's copy of fmus/common/wallmo_fmu_support.py, under a private name (see there)."""
+    path = Path(__file__).with_name("wallmo_fmu_support.py")
+    path = path if path.is_file() else path.parents[1] / "common" / path.name   # source tree
+    name = "_wallmo_fmu_support_" + importlib.util.source_hash(bytes(path) + path.read_bytes()).hex()
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, path)
+        sys.modules[name] = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(sys.modules[name])
+    return sys.modules[name]
+
+
+_SUPPORT = globals().get("_SUPPORT") or _support()   # pythonfmu re-runs this file: keep the first load
+Var, CoreStateSlave = _SUPPORT.Var, _SUPPORT.CoreStateSlave
 
 FMU_TAG = "controller"
 

@@ -18,7 +18,9 @@ import build_fmus
 CHILD = textwrap.dedent('''
     import importlib.abc, json, sys
     root, work, *fmus = sys.argv[1:]
-    sys.path[:] = [p for p in sys.path if p not in ("", ".") and not p.startswith(root)]
+    # drop the checkout from sys.path, but not a virtual environment that lives inside it
+    sys.path[:] = [p for p in sys.path if p not in ("", ".")
+                   and not (p.startswith(root) and not p.startswith(sys.prefix))]
     attempts = []
 
     class Block(importlib.abc.MetaPathFinder):
@@ -40,7 +42,7 @@ CHILD = textwrap.dedent('''
         out["dirs"][model] = str(unzip)
         with open(f"{unzip}/resources/slavemodule.txt") as f:
             slave = sys.modules[f.read().strip()]
-        out["slaves"][model] = [slave.__file__, slave._M.__name__, slave._M.__file__, slave.Var is slave._M.Var]
+        out["slaves"][model] = [slave.__file__, slave._SUPPORT.__name__, slave._SUPPORT.__file__, slave.Var is slave._SUPPORT.Var]
     out["attempts"] = attempts
     out["wallmo_loaded"] = sorted(n for n in sys.modules if n == "wallmo" or n.startswith("wallmo."))
     out["cores"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
@@ -94,9 +96,9 @@ def test_fmu_ignores_the_hosts_wallmo(built, tmp_path):
     assert all(Path(m.__file__).resolve() != host_file for m in cores)
     assert sys.modules["wallmo.plant"] is wallmo.plant
     # nor the project's copy of the shared helpers, loaded here by build_fmus
-    project_support = build_fmus.load_slave("WallMoPlant")._M
+    project_support = build_fmus.load_slave("WallMoPlant")._SUPPORT
     assert Path(project_support.__file__).resolve() == build_fmus.SUPPORT.resolve()
-    fmu_support = sys.modules["wallmo_plant"]._M
+    fmu_support = sys.modules["wallmo_plant"]._SUPPORT
     assert fmu_support is not project_support and fmu_support.__name__ != project_support.__name__
     assert Path(fmu_support.__file__).resolve().parent.name == "resources"
     assert "wallmo_fmu_support" not in sys.modules
