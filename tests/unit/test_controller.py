@@ -6,7 +6,6 @@ import pytest
 
 from wallmo.controller import Controller, strategy_name
 from wallmo.kinematics import forward, solve_jacobian
-from wallmo.plant import Plant
 from wallmo.scenarios import LIFT_Q0
 from wallmo.simulation import simulate
 
