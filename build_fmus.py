@@ -7,9 +7,12 @@ Outputs in ``build/``: WallMoPlant.fmu, WallMoController.fmu, WallMoJoystick.fmu
 and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv).
 
 * Each FMU bundles the slaves' shared helpers ``fmus/common/wallmo_fmu_support.py``
-  (in ``resources/``, beside the slave script) and a copy of the plain-numpy core
-  (``src/wallmo`` without ``cli.py`` and the ``cosim``/``system`` subpackages) in
-  ``resources/_wallmo_core``; the slaves import both under private names.
+  (in ``resources/``, beside the slave script, as ``_wallmo_fmu_support_<content
+  hash>.py``) and a copy of the plain-numpy core (``src/wallmo`` without ``cli.py``
+  and the ``cosim``/``system`` subpackages) in ``resources/_wallmo_core``; the
+  slaves import both under private names.  A slave's one line
+  ``from wallmo_fmu_support import ...`` is rewritten, in the copy staged for
+  pythonfmu only, to import the private name (see stage_slave_source).
 * Deterministic: zip entries sorted with fixed timestamps, the GUID derived
   from a hash of the inputs, no generation date.  An artefact is rebuilt only
   when the hash of its inputs (stored in ``build/.wallmo_build.json``) changes.
@@ -47,8 +50,15 @@ SLAVES = {
     "WallMoController": ROOT / "fmus" / "controller" / "wallmo_controller.py",
     "WallMoJoystick": ROOT / "fmus" / "joystick" / "wallmo_joystick.py",
 }
-#: Helpers shared by the slaves: bundled beside the slave script (resources/) in every FMU.
+#: Helpers shared by the slaves: bundled beside the slave script (resources/) in every FMU,
+#: under the private name support_module_name().
 SUPPORT = ROOT / "fmus" / "common" / "wallmo_fmu_support.py"
+#: The module name the slaves import SUPPORT by in the source tree.
+SUPPORT_MODULE = "wallmo_fmu_support"
+#: How the one line of a slave that imports SUPPORT starts (rewritten in the staged copy).
+SUPPORT_IMPORT = f"from {SUPPORT_MODULE} import "
+#: Any import statement of SUPPORT_MODULE (there must be just the one, SUPPORT_IMPORT).
+_ANY_SUPPORT_IMPORT = re.compile(rf"^[ \t]*(?:from|import)[ \t]+{SUPPORT_MODULE}\b", re.M)
 #: Scenarios that get a .ssv parameter set.
 SSV_SCENARIOS = ("lift", "slide", "move", "install")
 SSP_NAME = "WallMo.ssp"
@@ -130,11 +140,53 @@ def load_core(core_src: Path = CORE_SRC):
     return core
 
 
+def load_support(path: Path = SUPPORT):
+    """The shared helpers at ``path`` as the plain module ``wallmo_fmu_support`` the slaves
+    import in the source tree: registered in sys.modules from the path (sys.path is left
+    alone), again if the registered one is another file or has other content."""
+    tag = support_module_name(path.read_bytes())
+    module = sys.modules.get(SUPPORT_MODULE)
+    if (module is None or getattr(module, "_wallmo_build_tag", None) != tag
+            or Path(getattr(module, "__file__", "") or "").resolve() != path.resolve()):
+        sys.modules.pop(SUPPORT_MODULE, None)
+        module = _import_private(SUPPORT_MODULE, path)
+        module._wallmo_build_tag = tag
+    return module
+
+
 def load_slave(model: str):
     """The slave module of ``model`` imported privately (needs pythonfmu, not the core)."""
     path = SLAVES[model]
+    load_support()
     tag = _digest([path.read_bytes(), SUPPORT.read_bytes()])[:12]
     return _import_private(f"_wallmo_slave_{path.stem}_{tag}", path)
+
+
+def support_module_name(data: bytes | None = None) -> str:
+    """Private module name of the shared helpers in an FMU: from their content (``data``,
+    default SUPPORT's) only, so equal copies share it and another version never does."""
+    data = SUPPORT.read_bytes() if data is None else data
+    return f"_wallmo_fmu_support_{hashlib.sha256(data).hexdigest()[:16]}"
+
+
+def stage_slave_source(text: str, private: str, where: str = "slave") -> str:
+    """The slave script ``text`` with its one ``from wallmo_fmu_support import ...`` line
+    importing module ``private`` instead; nothing else changes.
+
+    Raises ValueError unless exactly one line starts with SUPPORT_IMPORT and the script
+    has no other import of ``wallmo_fmu_support`` (it would fail, or find the wrong copy,
+    in the FMU).
+    """
+    lines = text.splitlines(keepends=True)
+    hits = [i for i, line in enumerate(lines) if line.startswith(SUPPORT_IMPORT)]
+    imports = len(_ANY_SUPPORT_IMPORT.findall(text))
+    if len(hits) != 1 or imports != 1:
+        raise ValueError(f"{where}: cannot bundle the shared helpers: need exactly one line starting "
+                         f"{SUPPORT_IMPORT!r} and no other import of {SUPPORT_MODULE}, found {len(hits)} "
+                         f"such line(s) and {imports} import(s) of it")
+    i, = hits
+    lines[i] = f"from {private} import " + lines[i][len(SUPPORT_IMPORT):]
+    return "".join(lines)
 
 
 def variables(model: str, core=None) -> tuple:
@@ -232,19 +284,27 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         return dest
     with tempfile.TemporaryDirectory(prefix="wallmo_fmu_") as tmp:
         tmp = Path(tmp)
-        core_dir = tmp / "stage" / CORE_DIR
+        stage = tmp / "stage"
+        core_dir = stage / CORE_DIR
         for rel, data in core_files(core_src):
             (core_dir / rel).parent.mkdir(parents=True, exist_ok=True)
             (core_dir / rel).write_bytes(data)
         (core_dir / "BUNDLE_ID").write_text(core_bundle_id(core_src) + "\n")
+        # the slave imports the helpers bundled beside it under their private name
+        support_data = SUPPORT.read_bytes()
+        private = support_module_name(support_data)
+        support = stage / f"{private}.py"
+        support.write_bytes(support_data)
+        script = stage / SLAVES[model].name
+        script.write_bytes(stage_slave_source(SLAVES[model].read_bytes().decode("utf-8"), private,
+                                              str(SLAVES[model])).encode("utf-8"))
         raw = tmp / f"{model}.fmu"
         # pythonfmu's builder imports the script by module name and edits sys.path:
         # run it in a fresh interpreter so repeated builds never see a stale module.
         code = ("import sys; from pythonfmu import FmuBuilder; "
                 "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[3:], "
                 "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-        proc = subprocess.run([sys.executable, "-c", code, str(SLAVES[model]), str(raw), str(core_dir),
-                               str(SUPPORT)],
+        proc = subprocess.run([sys.executable, "-c", code, str(script), str(raw), str(core_dir), str(support)],
                               cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0 or not raw.is_file():
             raise RuntimeError(f"pythonfmu failed to build {model}:\n{proc.stdout}\n{proc.stderr}")

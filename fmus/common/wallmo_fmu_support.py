@@ -1,16 +1,19 @@
 """Helpers shared by the three WallMo FMU slaves (the one copy; build_fmus.py bundles it).
 
-build_fmus.py puts this file into each FMU's resources/, beside the slave script.
-Each slave loads it with the small ``_support()`` loader at its top:
+Each slave imports it with one plain line,
+``from wallmo_fmu_support import ...  # bundled under a private name by build_fmus.py``:
 
-* the file is the one beside the slave (in an FMU), else ``fmus/common/`` (source tree);
-* the module name is private, ``_wallmo_fmu_support_<hash of the file's path and
-  content>``: never a plain ``import``, since pythonfmu puts every FMU's resources/
-  on the one sys.path and another FMU in the process (maybe from another build,
-  or the project's own copy loaded by build_fmus) may hold a different copy;
-* ``globals().get("_SUPPORT")`` first: pythonfmu 0.7.0 finds the slave class by running
-  the slave file again inside the already imported module's namespace, whose
-  ``__file__`` may point into an unzip folder that is gone by then.
+* in the source tree (build_fmus.load_slave, the tests) that is this file, as the
+  module ``wallmo_fmu_support`` (build_fmus registers it from its path);
+* in an FMU, build_fmus.py bundles this file in resources/ as
+  ``_wallmo_fmu_support_<sha256 of its content, 16 hex>.py`` and rewrites that one
+  line of the staged slave to import the private name.  pythonfmu puts every FMU's
+  resources/ on the one sys.path: FMUs with the same content may share the module
+  (harmless, it is the same code), a different version always has another name,
+  and the project's plain ``wallmo_fmu_support`` is never picked up by an FMU;
+* pythonfmu 0.7.0 finds the slave class by running the slave file again inside the
+  already imported module's namespace (whose unzip folder may be gone by then): a
+  plain import is served from sys.modules, so that is harmless.
 
 Besides the helpers (Var, declare, load_core, range_error, first_error, failure,
 step_error, report) this holds the FMI glue the slaves share: WallMoSlave

@@ -8,25 +8,7 @@ are harmless.  Defaults give the install scenario.
 """
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
-
-def _support():
-    """This FMU's copy of fmus/common/wallmo_fmu_support.py, under a private name (see there)."""
-    path = Path(__file__).with_name("wallmo_fmu_support.py")
-    path = path if path.is_file() else path.parents[1] / "common" / path.name   # source tree
-    name = "_wallmo_fmu_support_" + importlib.util.source_hash(bytes(path) + path.read_bytes()).hex()
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, path)
-        sys.modules[name] = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(sys.modules[name])
-    return sys.modules[name]
-
-
-_SUPPORT = globals().get("_SUPPORT") or _support()   # pythonfmu re-runs this file: keep the first load
-Var, CoreStateSlave = _SUPPORT.Var, _SUPPORT.CoreStateSlave
+from wallmo_fmu_support import CoreStateSlave, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "controller"
 

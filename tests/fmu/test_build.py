@@ -1,6 +1,7 @@
 """build_fmus: valid, self-contained, deterministic and incremental FMUs."""
 from __future__ import annotations
 
+import re
 import shutil
 import zipfile
 
@@ -98,9 +99,64 @@ def test_core_with_host_only_import_is_refused(tmp_path):
 
 @pytest.mark.parametrize("model", MODELS)
 def test_shared_helpers_are_bundled_beside_the_slave(built, model):
+    private = build_fmus.support_module_name()
     with zipfile.ZipFile(built[model]) as zf:
-        assert zf.read("resources/wallmo_fmu_support.py") == build_fmus.SUPPORT.read_bytes()
-        assert f"resources/{build_fmus.SLAVES[model].name}" in zf.namelist()
+        assert zf.read(f"resources/{private}.py") == build_fmus.SUPPORT.read_bytes()
+        assert "resources/wallmo_fmu_support.py" not in zf.namelist()   # never the plain name
+        staged = zf.read(f"resources/{build_fmus.SLAVES[model].name}").decode()
+    # the bundled slave is the source with just its one import line pointing at the private name
+    source = build_fmus.SLAVES[model].read_text()
+    changed = [(a, b) for a, b in zip(source.splitlines(), staged.splitlines()) if a != b]
+    assert len(source.splitlines()) == len(staged.splitlines()) and len(changed) == 1
+    (a, b), = changed
+    assert a.startswith("from wallmo_fmu_support import ") and b == a.replace("wallmo_fmu_support", private, 1)
+
+
+def test_private_helpers_name_comes_from_the_content_only():
+    data = build_fmus.SUPPORT.read_bytes()
+    name = build_fmus.support_module_name()
+    assert name == "_wallmo_fmu_support_" + build_fmus.hashlib.sha256(data).hexdigest()[:16]
+    assert build_fmus.support_module_name(data) == name
+    assert build_fmus.support_module_name(data + b"\n# changed\n") != name
+
+
+def test_the_import_rewrite_is_strict():
+    line = "from wallmo_fmu_support import Var, WallMoSlave  # bundled\n"
+    text = '"""doc"""\nimport math\n' + line + "X = 1\n"
+    assert build_fmus.stage_slave_source(text, "_p") == text.replace(line, "from _p import Var, WallMoSlave  # bundled\n")
+    for bad in ("import math\n",                                        # no import line
+                text + line,                                             # two
+                text.replace(line, "  " + line),                         # not at the start of a line
+                text.replace("from ", "from  "),                        # not the exact text
+                text + "import wallmo_fmu_support\n"):                 # another import of it
+        with pytest.raises(ValueError, match="wallmo_fmu_support"):
+            build_fmus.stage_slave_source(bad, "_p", "slave.py")
+
+
+def test_a_slave_without_the_import_line_fails_the_build(tmp_path, monkeypatch):
+    slave = tmp_path / build_fmus.SLAVES["WallMoJoystick"].name
+    slave.write_text(build_fmus.SLAVES["WallMoJoystick"].read_text().replace(
+        "from wallmo_fmu_support import ", "from wallmo_fmu_support  import "))
+    monkeypatch.setitem(build_fmus.SLAVES, "WallMoJoystick", slave)
+    with pytest.raises(ValueError, match=re.escape(str(slave))):
+        build_fmus.build_fmu("WallMoJoystick", tmp_path / "out", force=True)
+    assert not (tmp_path / "out" / "WallMoJoystick.fmu").exists()
+
+
+def test_source_tree_helpers_are_registered_without_touching_sys_path(tmp_path):
+    import sys
+
+    path_before = list(sys.path)
+    support = build_fmus.load_support()
+    assert sys.modules["wallmo_fmu_support"] is support and sys.path == path_before
+    assert build_fmus.Path(support.__file__).resolve() == build_fmus.SUPPORT.resolve()
+    assert build_fmus.load_support() is support                       # cached while unchanged
+    other = tmp_path / build_fmus.SUPPORT.name
+    other.write_bytes(build_fmus.SUPPORT.read_bytes() + b"\nMARK = 1\n")
+    try:
+        assert build_fmus.load_support(other).MARK == 1                # other content: loaded anew
+    finally:
+        assert build_fmus.load_support() is not support and not hasattr(build_fmus.load_support(), "MARK")
 
 
 def test_shared_helpers_are_an_fmu_input(tmp_path, monkeypatch):

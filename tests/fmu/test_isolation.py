@@ -42,14 +42,15 @@ CHILD = textwrap.dedent('''
         out["dirs"][model] = str(unzip)
         with open(f"{unzip}/resources/slavemodule.txt") as f:
             slave = sys.modules[f.read().strip()]
-        out["slaves"][model] = [slave.__file__, slave._SUPPORT.__name__, slave._SUPPORT.__file__, slave.Var is slave._SUPPORT.Var]
+        support = sys.modules[slave.Var.__module__]
+        out["slaves"][model] = [slave.__file__, support.__name__, support.__file__, slave.Var is support.Var]
     out["attempts"] = attempts
     out["wallmo_loaded"] = sorted(n for n in sys.modules if n == "wallmo" or n.startswith("wallmo."))
     out["cores"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
                     if n.startswith("_wallmo_core_")}
     out["supports"] = {n: getattr(m, "__file__", None) for n, m in sys.modules.items()
                        if n.startswith("_wallmo_fmu_support_")}
-    out["plain_support"] = "wallmo_fmu_support" in sys.modules
+    out["plain_support"] = sorted(n for n in sys.modules if n == "wallmo_fmu_support" or n.startswith("wallmo_fmu_support."))
     out["pythonfmu"] = sys.modules["pythonfmu"].__file__
     print(json.dumps(out))
 ''')
@@ -71,13 +72,17 @@ def test_fmus_run_where_the_project_is_not_importable(built, tmp_path):
         assert mine, out["cores"]
         for name, file in mine.items():
             assert file and Path(file).resolve().is_relative_to(Path(unzip).resolve() / "resources"), (name, file)
-    # the slave and its shared helpers (under a private name) are the FMU's own copies
+    # the slave is the FMU's own copy; its shared helpers are the module of the private,
+    # content-hashed name, loaded from some FMU's resources/ (equal copies may be shared)
+    all_resources = {Path(d).resolve() / "resources" for d in out["dirs"].values()}
     for model, (slave_file, support_name, support_file, same_var) in out["slaves"].items():
         resources = Path(out["dirs"][model]).resolve() / "resources"
         assert Path(slave_file).resolve().parent == resources, (model, slave_file)
-        assert Path(support_file).resolve() == resources / "wallmo_fmu_support.py", (model, support_file)
+        assert support_name == build_fmus.support_module_name((resources / f"{support_name}.py").read_bytes())
+        assert Path(support_file).resolve().parent in all_resources, (model, support_file)
+        assert Path(support_file).name == f"{support_name}.py"
         assert out["supports"][support_name] == support_file and same_var
-    assert len(out["supports"]) == len(out["slaves"]) and not out["plain_support"]
+    assert out["plain_support"] == []
     assert not any(Path(f).resolve().is_relative_to(build_fmus.ROOT) for f in out["supports"].values())
     assert str(tmp_path) in out["pythonfmu"]       # even pythonfmu is the FMU's bundled copy
     plant = out["results"]["WallMoPlant"]
@@ -95,13 +100,16 @@ def test_fmu_ignores_the_hosts_wallmo(built, tmp_path):
     assert cores and all(m.Plant is not wallmo.plant.Plant for m in cores)
     assert all(Path(m.__file__).resolve() != host_file for m in cores)
     assert sys.modules["wallmo.plant"] is wallmo.plant
-    # nor the project's copy of the shared helpers, loaded here by build_fmus
-    project_support = build_fmus.load_slave("WallMoPlant")._SUPPORT
+    # nor the project's plain copy of the shared helpers, loaded here by build_fmus
+    project_slave = build_fmus.load_slave("WallMoPlant")
+    project_support = sys.modules[project_slave.Var.__module__]
+    assert project_support is sys.modules["wallmo_fmu_support"] is build_fmus.load_support()
     assert Path(project_support.__file__).resolve() == build_fmus.SUPPORT.resolve()
-    fmu_support = sys.modules["wallmo_plant"]._SUPPORT
-    assert fmu_support is not project_support and fmu_support.__name__ != project_support.__name__
+    fmu_support = sys.modules[sys.modules["wallmo_plant"].Var.__module__]
+    assert fmu_support is not project_support and fmu_support.__name__ == build_fmus.support_module_name()
     assert Path(fmu_support.__file__).resolve().parent.name == "resources"
-    assert "wallmo_fmu_support" not in sys.modules
+    assert not Path(fmu_support.__file__).resolve().is_relative_to(build_fmus.ROOT)
+    assert not any(Path(p).resolve() == build_fmus.SUPPORT.parent.resolve() for p in sys.path if p)
 
 
 def test_fmu_instantiates_after_an_earlier_unzip_folder_is_gone(built, tmp_path):
