@@ -126,13 +126,8 @@ class Controller:
              sat: Sequence[int]) -> None:
         """One control period of length h [s] on the measurements at time t [s]."""
         self.steps += 1
-        first = self.steps == 1
-        if first or not valid_plant_state(q, qd, self.p):
-            if not self.started:
-                self.qd_ref = (0.0, 0.0, 0.0)
-                return
-            # A started controller never sees an invalid state from a healthy plant;
-            # hold still rather than act on it.
+        if self.steps == 1 or not valid_plant_state(q, qd, self.p):
+            # Before the first exchange, or a measurement no healthy plant gives: hold still.
             self.qd_ref = (0.0, 0.0, 0.0)
             self.s_dot = 0.0
             return

@@ -22,30 +22,30 @@ def test_fk_ik_identity():
     assert worst < 1e-12
 
 
-def test_forward_matches_transformation_matrix_eq3():
-    # Build 0T_e from eq. (3) columns and compare with the homogeneous product (2).
+def test_forward_is_the_chain_of_eq2_and_matches_eq3():
+    """0T_e as a chain (o3 = q2 u + a2 n, panel frame at q1 + q3 - pi/2, then 3T_e of eq. 1)
+    equals the matrix printed in eq. (3), and K(q) is its translation and angle."""
     p = DEFAULT
-    for q1, q2, q3 in random_joints(50, seed=1):
-        def rot(t):
-            return np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
 
-        def trans(x, y):
-            return np.array([[1, 0, x], [0, 1, y], [0, 0, 1]])
-        # planar chain: base rotation q1 - pi/2, slide q2 along the rotated y... use eq. (3) directly
-        t = np.array([
-            [math.sin(q1 + q3), math.cos(q1 + q3),
-             p.a2 * math.sin(q1) + p.delta_y * math.cos(q1 + q3) + p.delta_x * math.sin(q1 + q3) + math.cos(q1) * q2],
-            [-math.cos(q1 + q3), math.sin(q1 + q3),
-             -p.a2 * math.cos(q1) - p.delta_x * math.cos(q1 + q3) + p.delta_y * math.sin(q1 + q3) + math.sin(q1) * q2],
+    def rot(t):
+        return np.array([[math.cos(t), -math.sin(t), 0], [math.sin(t), math.cos(t), 0], [0, 0, 1]])
+
+    def trans(x, y):
+        return np.array([[1, 0, x], [0, 1, y], [0, 0, 1]])
+
+    for q1, q2, q3 in random_joints(50, seed=1):
+        s1, c1, s13, c13 = math.sin(q1), math.cos(q1), math.sin(q1 + q3), math.cos(q1 + q3)
+        eq3 = np.array([
+            [s13, c13, p.a2 * s1 + p.delta_y * c13 + p.delta_x * s13 + c1 * q2],
+            [-c13, s13, -p.a2 * c1 - p.delta_x * c13 + p.delta_y * s13 + s1 * q2],
             [0, 0, 1]])
-        # the same transform as a chain: o3 = q2 u + a2 n, then the panel frame rotated by q1+q3-pi/2
-        o3 = trans(q2 * math.cos(q1) + p.a2 * math.sin(q1), q2 * math.sin(q1) - p.a2 * math.cos(q1))
-        chain = o3 @ rot(q1 + q3 - math.pi / 2) @ trans(p.delta_x, p.delta_y)
-        assert np.allclose(chain, t, atol=1e-14)
+        chain = (trans(q2 * c1 + p.a2 * s1, q2 * s1 - p.a2 * c1) @ rot(q1 + q3 - math.pi / 2)
+                 @ trans(p.delta_x, p.delta_y))
+        assert np.allclose(chain, eq3, atol=1e-14)
         x, y, th = forward((q1, q2, q3))
-        assert np.allclose([x, y], t[:2, 2], atol=1e-15)
-        assert math.isclose(th, math.atan2(t[1, 0], t[0, 0]), abs_tol=1e-14) or \
-            math.isclose(abs(th - math.atan2(t[1, 0], t[0, 0])), 2 * math.pi, abs_tol=1e-12)
+        assert np.allclose([x, y], eq3[:2, 2], atol=1e-15)
+        assert th == pytest.approx(q1 + q3 - math.pi / 2)
+        assert math.atan2(eq3[1, 0], eq3[0, 0]) == pytest.approx(th, abs=1e-14)
 
 
 def test_jacobian_matches_finite_differences():
