@@ -76,7 +76,8 @@ class Plant:
 
     def get_state(self) -> tuple:
         """Everything needed to resume bit-identically (floats and ints)."""
-        return (self.t, *self._x, *self._r_prev, *self._signs, *(int(b) for b in self._locked))
+        return (self.t, *self._x, *self._r_prev, *self._rdot, *self._signs,
+                *(int(b) for b in self._locked))
 
     def set_state(self, state: Sequence[float]) -> None:
         """Restore a state from :meth:`get_state`."""
@@ -84,10 +85,10 @@ class Plant:
         self.t = float(s[0])
         self._x = [float(v) for v in s[1:10]]
         self._r_prev = tuple(float(v) for v in s[10:13])
-        self._signs = tuple(int(v) for v in s[13:16])
-        self._locked = tuple(bool(v) for v in s[16:19])
-        self._rdot = (0.0, 0.0, 0.0)
-        self._r = self._r_prev
+        self._rdot = tuple(float(v) for v in s[13:16])
+        self._signs = tuple(int(v) for v in s[16:19])
+        self._locked = tuple(bool(v) for v in s[19:22])
+        self._r = self._r_prev      # after a step the held reference is the last one
         self._update_outputs()
 
     # -- stepping ------------------------------------------------------------

@@ -93,12 +93,15 @@ def test_state_round_trip_is_bit_identical():
     plant = Plant(LIFT_Q0)
     for _ in range(20):
         plant.step((0.2, 0.4, -0.2), 1e-3)
+    plant.step((0.3, 0.6, -0.3), 1e-3)    # a reference step: the D feedforward is active
     state = plant.get_state()
+    outputs = (plant.q, plant.qd, plant.tau, plant.sat, plant.stop, plant.pose)
     first = []
     for _ in range(50):
         plant.step((0.5, 1.5, -0.5), 1e-3)
         first.append(plant.q + plant.tau)
     plant.set_state(state)
+    assert (plant.q, plant.qd, plant.tau, plant.sat, plant.stop, plant.pose) == outputs
     again = []
     for _ in range(50):
         plant.step((0.5, 1.5, -0.5), 1e-3)
