@@ -9,7 +9,7 @@ and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv).
 * Each FMU bundles the slaves' shared helpers ``fmus/common/wallmo_fmu_support.py``
   (in ``resources/``, beside the slave script, as ``_wallmo_fmu_support_<content
   hash>.py``) and a copy of the plain-numpy core (``src/wallmo`` without ``cli.py``
-  and the ``cosim``/``system`` subpackages) in ``resources/_wallmo_core``; the
+  and the ``system`` subpackage) in ``resources/_wallmo_core``; the
   slaves import both under private names.  A slave's one line
   ``from wallmo_fmu_support import ...`` is rewritten, in the copy staged for
   pythonfmu only, to import the private name (see stage_slave_source).
@@ -36,6 +36,7 @@ import uuid
 from pathlib import Path
 from typing import Iterable
 
+from wallmo.scenarios import SCENARIO_IDS
 from wallmo.system.ssp import (COMPONENTS, NS, PROFILE_NAME, SSD_NAME, ZIP_DATE, check_ssp, embed_profile,  # noqa: F401
                                embed_profile_in_ssp, fmpy_parameter_set, read_ssv, read_zip,
                                scenario_values, ssv_text, validate_ssd, write_zip)
@@ -59,15 +60,15 @@ SUPPORT_MODULE = "wallmo_fmu_support"
 SUPPORT_IMPORT = f"from {SUPPORT_MODULE} import "
 #: Any import statement of SUPPORT_MODULE (there must be just the one, SUPPORT_IMPORT).
 _ANY_SUPPORT_IMPORT = re.compile(rf"^[ \t]*(?:from|import)[ \t]+{SUPPORT_MODULE}\b", re.M)
-#: Scenarios that get a .ssv parameter set.
-SSV_SCENARIOS = ("lift", "slide", "move", "install")
+#: Scenarios that get a .ssv parameter set: those the joystick FMU knows by id.
+SSV_SCENARIOS = tuple(SCENARIO_IDS.values())
 SSP_NAME = "WallMo.ssp"
 CORE_DIR = "_wallmo_core"          # must equal CORE_DIR in fmus/common/wallmo_fmu_support.py
 STATE_FILE = ".wallmo_build.json"
 
 #: Core files and folders never bundled: they import fmpy or other host-only packages.
 CORE_SKIP_FILES = {"cli.py"}
-CORE_SKIP_DIRS = {"cosim", "system", "__pycache__"}
+CORE_SKIP_DIRS = {"system", "__pycache__"}
 #: Imports a bundled core file may not make (the FMU process has only numpy).
 FORBIDDEN_IMPORTS = re.compile(r"^\s*(?:import|from)\s+(fmpy|pythonfmu|libcosimpy|matplotlib|lxml)\b", re.M)
 

@@ -49,6 +49,18 @@ class Var(NamedTuple):
     max: Optional[float] = None  #: inclusive upper bound, or None
 
 
+def per_joint(core, name: str, type: str, causality: str, description: str,
+              units: Optional[tuple] = None, bounds: Optional[tuple] = None) -> list[Var]:
+    """Three Vars, one per joint: ``{i}`` in ``name`` is the joint number (1-3), ``{joint}`` in
+    ``description`` e.g. "q2 (prismatic)"; ``units`` and ``bounds`` = (mins, maxs) are per joint."""
+    p = core.params
+    return [Var(name.format(i=i + 1), type, causality,
+                description.format(joint=f"{p.JOINT_NAMES[i]} ({p.JOINT_KINDS[i]})"),
+                None if units is None else units[i],
+                None if bounds is None else bounds[0][i], None if bounds is None else bounds[1][i])
+            for i in range(3)]
+
+
 _VAR_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}
 
 

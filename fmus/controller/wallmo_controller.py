@@ -8,7 +8,7 @@ are harmless.  Defaults give the install scenario.
 """
 from __future__ import annotations
 
-from wallmo_fmu_support import CoreStateSlave, Var  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import CoreStateSlave, Var, per_joint  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "controller"
 
@@ -17,10 +17,7 @@ def variables(core) -> tuple[Var, ...]:
     """WallMoController's interface; ranges come from the core."""
     strategies = core.controller.STRATEGIES
     modes = core.controller.MODES
-    joint = ("q1 (revolute)", "q2 (prismatic)", "q3 (revolute)")
-    q_unit = ("rad", "m", "rad")
-    qd_unit = ("rad/s", "m/s", "rad/s")
-    tau_unit = ("N.m", "N", "N.m")
+    p = core.params
     names = ", ".join(f"{k} {v}" for k, v in sorted(strategies.items()))
     mode_names = ", ".join(f"{k} {v}" for k, v in sorted(modes.items()))
     out = [
@@ -36,16 +33,12 @@ def variables(core) -> tuple[Var, ...]:
         Var("alpha", "Real", "input", "Joystick deflection (sign = direction along the path)", None, -1.0, 1.0),
         Var("knob", "Real", "input", "Speed knob, scales the top path speed", None, 0.0, 1.0),
     ]
-    out += [Var(f"q{i + 1}", "Real", "input", f"Measured position of joint {joint[i]}", q_unit[i])
-            for i in range(3)]
-    out += [Var(f"qd{i + 1}", "Real", "input", f"Measured speed of joint {joint[i]}", qd_unit[i])
-            for i in range(3)]
-    out += [Var(f"tau{i + 1}", "Real", "input", f"Applied drive effort of joint {joint[i]}", tau_unit[i])
-            for i in range(3)]
-    out += [Var(f"sat{i + 1}", "Boolean", "input", f"True while the drive of joint {joint[i]} is at its limit")
-            for i in range(3)]
-    out += [Var(f"qd_ref{i + 1}", "Real", "output", f"Speed reference of joint {joint[i]}", qd_unit[i])
-            for i in range(3)]
+    out += per_joint(core, "q{i}", "Real", "input", "Measured position of joint {joint}", p.JOINT_UNITS)
+    out += per_joint(core, "qd{i}", "Real", "input", "Measured speed of joint {joint}", p.JOINT_SPEED_UNITS)
+    out += per_joint(core, "tau{i}", "Real", "input", "Applied drive effort of joint {joint}",
+                     p.JOINT_EFFORT_UNITS)
+    out += per_joint(core, "sat{i}", "Boolean", "input", "True while the drive of joint {joint} is at its limit")
+    out += per_joint(core, "qd_ref{i}", "Real", "output", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
     out += [
         Var("s", "Real", "output", "Path parameter (distance along the path: m in Move/Lift, rad in Slide)"),
         Var("s_dot", "Real", "output", "Path speed ds/dt (m/s in Move/Lift, rad/s in Slide)"),

@@ -15,8 +15,6 @@ FMU_TAG = "joystick"
 #: CSV in the FMU's resources used when scenario = 0 and profile_file is empty
 #: (written by build_fmus.embed_profile into a per-run copy of the FMU).
 DEFAULT_PROFILE = "default_profile.csv"
-#: Scenario used when no profile is embedded.
-DEFAULT_SCENARIO = 4
 
 
 def variables(core) -> tuple[Var, ...]:
@@ -44,7 +42,9 @@ class WallMoJoystick(WallMoSlave):
     def __init__(self, **kwargs):
         super().__init__(FMU_TAG, variables, **kwargs)
         self._embedded = Path(self.resources) / DEFAULT_PROFILE
-        self.scenario = 0 if self._embedded.is_file() else DEFAULT_SCENARIO
+        sc = self._core.scenarios
+        default_id = next(k for k, v in sc.SCENARIO_IDS.items() if v == sc.DEFAULT_SCENARIO)
+        self.scenario = 0 if self._embedded.is_file() else default_id
         self.profile_file = ""
         self._start_time = 0.0
         self._declare()

@@ -7,42 +7,30 @@ scenario.  The core is the copy bundled in this FMU's resources.
 """
 from __future__ import annotations
 
-from wallmo_fmu_support import CoreStateSlave, Var  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import CoreStateSlave, Var, per_joint  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "plant"
 
 
 def variables(core) -> tuple[Var, ...]:
-    """WallMoPlant's interface; ranges come from the core's parameters."""
-    p = core.params.DEFAULT
-    joint = ("q1 (revolute)", "q2 (prismatic)", "q3 (revolute)")
-    q_unit = ("rad", "m", "rad")
-    qd_unit = ("rad/s", "m/s", "rad/s")
-    tau_unit = ("N.m", "N", "N.m")
-    out: list[Var] = []
-    for i in range(3):
-        out.append(Var(f"q{i + 1}_0", "Real", "parameter", f"Start position of joint {joint[i]}",
-                       q_unit[i], p.q_min[i], p.q_max[i]))
+    """WallMoPlant's interface; ranges and units come from the core's parameters."""
+    p = core.params
+    out = per_joint(core, "q{i}_0", "Real", "parameter", "Start position of joint {joint}",
+                    p.JOINT_UNITS, (p.DEFAULT.q_min, p.DEFAULT.q_max))
     out += [
         Var("payload", "Real", "parameter", "Mass of link 3 with its glass panel (m3)", "kg",
-            core.params.PAYLOAD_RANGE[0], core.params.PAYLOAD_RANGE[1]),
+            p.PAYLOAD_RANGE[0], p.PAYLOAD_RANGE[1]),
         Var("h_int", "Real", "parameter", "Internal RK4 step (> 0); each communication step is split "
             "into ceil(h/h_int) substeps", "s", 0.0, core.plant.H_INT_MAX),
     ]
-    for i in range(3):
-        out.append(Var(f"qd_ref{i + 1}", "Real", "input", f"Speed reference of joint {joint[i]}", qd_unit[i]))
-    for i in range(3):
-        out.append(Var(f"q{i + 1}", "Real", "output", f"Position of joint {joint[i]}", q_unit[i]))
-    for i in range(3):
-        out.append(Var(f"qd{i + 1}", "Real", "output", f"Speed of joint {joint[i]}", qd_unit[i]))
-    for i in range(3):
-        out.append(Var(f"tau{i + 1}", "Real", "output", f"Applied (saturated) drive effort of joint {joint[i]}",
-                       tau_unit[i]))
-    for i in range(3):
-        out.append(Var(f"sat{i + 1}", "Boolean", "output", f"True while the drive of joint {joint[i]} "
-                       "is at its torque limit"))
-    for i in range(3):
-        out.append(Var(f"stop{i + 1}", "Boolean", "output", f"True while joint {joint[i]} is at an end stop"))
+    out += per_joint(core, "qd_ref{i}", "Real", "input", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
+    out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint}", p.JOINT_UNITS)
+    out += per_joint(core, "qd{i}", "Real", "output", "Speed of joint {joint}", p.JOINT_SPEED_UNITS)
+    out += per_joint(core, "tau{i}", "Real", "output", "Applied (saturated) drive effort of joint {joint}",
+                     p.JOINT_EFFORT_UNITS)
+    out += per_joint(core, "sat{i}", "Boolean", "output", "True while the drive of joint {joint} "
+                     "is at its torque limit")
+    out += per_joint(core, "stop{i}", "Boolean", "output", "True while joint {joint} is at an end stop")
     out += [
         Var("x", "Real", "output", "Tool (panel top) x in the base frame", "m"),
         Var("y", "Real", "output", "Tool (panel top) y in the base frame", "m"),

@@ -97,6 +97,8 @@ DEFAULT = RobotParams()
 
 #: Names of the joints, for messages and outputs.
 JOINT_NAMES = ("q1", "q2", "q3")
+#: Kind of each joint.
+JOINT_KINDS = ("revolute", "prismatic", "revolute")
 #: Units of the joint coordinates, speeds and efforts.
 JOINT_UNITS = ("rad", "m", "rad")
 JOINT_SPEED_UNITS = ("rad/s", "m/s", "rad/s")

@@ -92,9 +92,8 @@ def test_core_with_host_only_import_is_refused(tmp_path):
         build_fmus.core_files(core)
     (core / "extra.py").unlink()
     (core / "cli.py").write_text("import fmpy\n")          # skipped, so fine
-    (core / "cosim").mkdir()
-    (core / "cosim" / "__init__.py").write_text("from fmpy import simulate_fmu\n")
-    assert not any(rel.startswith(("cli", "cosim")) for rel, _ in build_fmus.core_files(core))
+    (core / "system" / "extra.py").write_text("from fmpy import simulate_fmu\n")   # skipped subpackage
+    assert not any(rel.startswith(("cli", "system")) for rel, _ in build_fmus.core_files(core))
 
 
 @pytest.mark.parametrize("model", MODELS)
