@@ -18,3 +18,24 @@ def built(tmp_path_factory) -> dict[str, Path]:
     """
     out = os.environ.get("WALLMO_FMU_BUILD") or tmp_path_factory.mktemp("fmu_build")
     return build_fmus.build_all(out, sync_sources=False)
+
+
+# pythonfmu 0.7.0's native FMU library can corrupt the heap while the interpreter tears
+# down after FMUs ran in-process ("corrupted double-linked list", exit 134, about 1 run
+# in 40 here, after every test has passed; PythonFMU issue #228 reports the same).  End
+# the test process with its real exit status before that teardown.
+_EXIT_STATUS = {}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _EXIT_STATUS["status"] = int(exitstatus)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    if "status" in _EXIT_STATUS:
+        import sys
+
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS["status"])
