@@ -21,7 +21,7 @@ import math
 from typing import Sequence
 
 from .drives import solve_drives
-from .dynamics import bias_terms, mass_matrix_terms, _gravity
+from .dynamics import bias_terms, gravity, mass_matrix_terms
 from .kinematics import check_joint_limits, forward
 from .params import DEFAULT, RobotParams
 
@@ -64,9 +64,9 @@ class Plant:
     def reset(self) -> None:
         """Back to the start pose at rest, t = 0."""
         p = self.p
-        g = _gravity(*self.q0, p)
+        g = gravity(self.q0, p)
         self.t = 0.0
-        self._x = list(self.q0) + [0.0, 0.0, 0.0] + [g[i] / p.pid_i[i] for i in range(3)]
+        self._x = list(self.q0) + [0.0, 0.0, 0.0] + [float(g[i]) / p.pid_i[i] for i in range(3)]
         self._r_prev = (0.0, 0.0, 0.0)
         self._signs = (0, 0, 0)
         self._locked = (False, False, False)
