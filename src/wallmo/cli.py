@@ -236,5 +236,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
 
 
+def script() -> None:
+    """The console entry point: :func:`main`, then exit without interpreter teardown.
+
+    pythonfmu 0.7.0's native FMU library can corrupt the heap while the interpreter
+    tears down after FMUs ran in-process (an abort after a successful run; PythonFMU
+    issue #228).  The output is flushed and the process ends with main's status.
+    """
+    import contextlib
+    import os
+
+    status = main()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError):   # e.g. a closed pipe
+            stream.flush()
+    os._exit(status)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    script()

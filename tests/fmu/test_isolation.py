@@ -52,7 +52,9 @@ CHILD = textwrap.dedent('''
                        if n.startswith("_wallmo_fmu_support_")}
     out["plain_support"] = sorted(n for n in sys.modules if n == "wallmo_fmu_support" or n.startswith("wallmo_fmu_support."))
     out["pythonfmu"] = sys.modules["pythonfmu"].__file__
-    print(json.dumps(out))
+    print(json.dumps(out), flush=True)
+    import os
+    os._exit(0)   # skip interpreter teardown: pythonfmu 0.7.0 may corrupt the heap there (tests/conftest.py)
 ''')
 
 
