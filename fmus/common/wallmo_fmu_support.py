@@ -109,7 +109,7 @@ def load_core(resources: str, fmu: str):
 
 def range_error(v: Var, value: Any) -> Optional[str]:
     """A message naming variable, value and allowed range if ``value`` is not allowed, else None."""
-    unit = f" {v.unit}" if v.unit else ""
+    unit = f" {v.unit}" if v.unit and v.unit != "1" else ""     # "1": dimensionless
     if v.type in ("Real", "Integer") and not math.isfinite(value):
         return f"{v.name} = {value!r}{unit} is not a finite number"
     lo = -math.inf if v.min is None else v.min

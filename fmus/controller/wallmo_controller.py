@@ -18,6 +18,7 @@ def variables(core) -> tuple[Var, ...]:
     strategies = core.controller.STRATEGIES
     modes = core.controller.MODES
     p = core.params
+    units = core.simulation.UNITS
     names = ", ".join(f"{k} {v}" for k, v in sorted(strategies.items()))
     mode_names = ", ".join(f"{k} {v}" for k, v in sorted(modes.items()))
     out = [
@@ -30,8 +31,9 @@ def variables(core) -> tuple[Var, ...]:
         Var("Kp_y", "Real", "parameter", "Operational-space P gain on y", "1/s", 0.0),
         Var("Kp_theta", "Real", "parameter", "Operational-space P gain on theta", "1/s", 0.0),
         Var("mode", "Integer", "input", f"Joystick mode: {mode_names}", None, min(modes), max(modes)),
-        Var("alpha", "Real", "input", "Joystick deflection (sign = direction along the path)", None, -1.0, 1.0),
-        Var("knob", "Real", "input", "Speed knob, scales the top path speed", None, 0.0, 1.0),
+        Var("alpha", "Real", "input", "Joystick deflection (sign = direction along the path)", units["alpha"],
+            -1.0, 1.0),
+        Var("knob", "Real", "input", "Speed knob, scales the top path speed", units["knob"], 0.0, 1.0),
     ]
     out += per_joint(core, "q{i}", "Real", "input", "Measured position of joint {joint}", p.JOINT_UNITS)
     out += per_joint(core, "qd{i}", "Real", "input", "Measured speed of joint {joint}", p.JOINT_SPEED_UNITS)
@@ -40,8 +42,9 @@ def variables(core) -> tuple[Var, ...]:
     out += per_joint(core, "sat{i}", "Boolean", "input", "True while the drive of joint {joint} is at its limit")
     out += per_joint(core, "qd_ref{i}", "Real", "output", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
     out += [
-        Var("s", "Real", "output", "Path parameter (distance along the path: m in Move/Lift, rad in Slide)"),
-        Var("s_dot", "Real", "output", "Path speed ds/dt (m/s in Move/Lift, rad/s in Slide)"),
+        Var("s", "Real", "output", "Path parameter (distance along the path: m in Move/Lift, rad in Slide)",
+            units["s"]),
+        Var("s_dot", "Real", "output", "Path speed ds/dt (m/s in Move/Lift, rad/s in Slide)", units["s_dot"]),
         Var("x_ref", "Real", "output", "Reference tool x", "m"),
         Var("y_ref", "Real", "output", "Reference tool y", "m"),
         Var("theta_ref", "Real", "output", "Reference panel angle", "rad"),

@@ -22,15 +22,23 @@ def variables(core) -> tuple[Var, ...]:
     ids = core.scenarios.SCENARIO_IDS
     names = ", ".join(f"{k} {v}" for k, v in sorted(ids.items()))
     modes = ", ".join(f"{k} {v}" for k, v in sorted(core.controller.MODES.items()))
+    units = core.simulation.UNITS
     return (
         Var("scenario", "Integer", "parameter", f"Profile to play: {names}, 0 the CSV in profile_file "
             f"(or, if that is empty, the CSV embedded in the FMU)", None, 0, max(ids)),
         Var("profile_file", "String", "parameter", "Path of a CSV with columns time, mode, alpha, knob "
             "(used when scenario = 0)"),
-        Var("mode", "Integer", "output", f"Joystick mode: {modes}"),
-        Var("alpha", "Real", "output", "Joystick deflection in [-1, 1]"),
-        Var("knob", "Real", "output", "Speed knob in [0, 1]"),
+        Var("mode", "Integer", "output", f"Joystick mode: {modes}", None,
+            min(core.controller.MODES), max(core.controller.MODES)),
+        Var("alpha", "Real", "output", "Joystick deflection in [-1, 1]", units["alpha"], -1.0, 1.0),
+        Var("knob", "Real", "output", "Speed knob in [0, 1]", units["knob"], 0.0, 1.0),
     )
+
+
+def initial_dependencies(core) -> dict[str, tuple[str, ...]]:
+    """Outputs computed at initialisation (FMI initial="calculated"), with the parameters they
+    depend on: the profile sampled at the start time."""
+    return {name: ("scenario", "profile_file") for name in ("mode", "alpha", "knob")}
 
 
 class WallMoJoystick(WallMoSlave):

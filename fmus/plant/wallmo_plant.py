@@ -24,10 +24,11 @@ def variables(core) -> tuple[Var, ...]:
             "into ceil(h/h_int) substeps", "s", 0.0, core.plant.H_INT_MAX),
     ]
     out += per_joint(core, "qd_ref{i}", "Real", "input", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
-    out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint}", p.JOINT_UNITS)
+    out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint} (end stops at its range)",
+                     p.JOINT_UNITS, (p.DEFAULT.q_min, p.DEFAULT.q_max))
     out += per_joint(core, "qd{i}", "Real", "output", "Speed of joint {joint}", p.JOINT_SPEED_UNITS)
     out += per_joint(core, "tau{i}", "Real", "output", "Applied (saturated) drive effort of joint {joint}",
-                     p.JOINT_EFFORT_UNITS)
+                     p.JOINT_EFFORT_UNITS, (tuple(-t for t in p.DEFAULT.tau_max), p.DEFAULT.tau_max))
     out += per_joint(core, "sat{i}", "Boolean", "output", "True while the drive of joint {joint} "
                      "is at its torque limit")
     out += per_joint(core, "stop{i}", "Boolean", "output", "True while joint {joint} is at an end stop")
@@ -37,6 +38,18 @@ def variables(core) -> tuple[Var, ...]:
         Var("theta", "Real", "output", "Panel angle, 0 = vertical", "rad"),
     ]
     return tuple(out)
+
+
+def initial_dependencies(core) -> dict[str, tuple[str, ...]]:
+    """Outputs computed at initialisation (FMI initial="calculated"), with the parameters they
+    depend on; the joint speeds start at 0 whatever the parameters (initial="exact")."""
+    q0 = ("q1_0", "q2_0", "q3_0")
+    deps = {}
+    for i in (1, 2, 3):
+        deps[f"q{i}"] = deps[f"stop{i}"] = (f"q{i}_0",)
+        deps[f"tau{i}"] = deps[f"sat{i}"] = q0 + ("payload",)      # the drives hold g(q0)
+    deps.update({name: q0 for name in ("x", "y", "theta")})
+    return deps
 
 
 class WallMoPlant(CoreStateSlave):

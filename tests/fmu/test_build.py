@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import re
 import shutil
+import subprocess
 import zipfile
 
 import pytest
@@ -17,6 +18,98 @@ MODELS = tuple(build_fmus.SLAVES)
 @pytest.mark.parametrize("model", MODELS)
 def test_fmu_validates(built, model):
     assert validate_fmu(str(built[model])) == []
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_fmutool_check_finds_no_error(built, model):
+    """fmu-manipulation-toolbox's checker (XSD conformity and FMI 2.0 semantics), as a user runs it."""
+    p = subprocess.run(["fmutool", "-input", str(built[model]), "-check"], capture_output=True, text=True,
+                       timeout=120)
+    log = p.stdout + p.stderr
+    assert p.returncode == 0, log
+    assert "This FMU seems to be compliant with FMI-2.0" in log and "No semantic error" in log, log
+    assert not [line for line in log.splitlines() if line.startswith(("ERROR", "WARNING"))], log
+
+
+def test_the_checkers_do_find_problems(built, tmp_path):
+    """Both checkers fail on broken copies of the plant's modelDescription.xml, so their silence
+    above means something: an undefined unit, an exact output listed as an initial unknown, and
+    a start value on an output computed at initialisation (what pythonfmu alone would declare)."""
+    from lxml import etree
+
+    entries = build_fmus.read_zip(built["WallMoPlant"])
+    md = entries["modelDescription.xml"]
+
+    def broken(edit) -> str:
+        root = etree.fromstring(md)
+        edit(root)
+        entries["modelDescription.xml"] = etree.tostring(root)
+        bad = tmp_path / f"bad{len(list(tmp_path.iterdir()))}.fmu"
+        build_fmus.write_zip(bad, entries)
+        return str(bad)
+
+    def var(root, name):
+        return root.find(f"ModelVariables/ScalarVariable[@name='{name}']")
+
+    def fmutool_errors(path):
+        p = subprocess.run(["fmutool", "-input", path, "-check"], capture_output=True, text=True, timeout=120)
+        return [line for line in (p.stdout + p.stderr).splitlines() if line.startswith("ERROR")]
+
+    bad = broken(lambda r: r.find("UnitDefinitions/Unit[@name='kg']").set("name", "kgg"))
+    assert any('unit "kg"' in p and "is not defined" in p for p in validate_fmu(bad))
+    qd1 = 1 + [v.get("name") for v in etree.fromstring(md).iter("ScalarVariable")].index("qd1")
+    bad = broken(lambda r: r.find("ModelStructure/InitialUnknowns").insert(
+        0, etree.Element("Unknown", index=str(qd1), dependencies="")))
+    assert any("InitialUnknowns does not contain the expected set" in p for p in validate_fmu(bad))
+    bad = broken(lambda r: var(r, "q1")[0].set("start", "1.0"))
+    assert any('"q1"' in p and "calculated" in p for p in validate_fmu(bad))
+    assert any("'q1': a start value is not allowed" in e for e in fmutool_errors(bad))
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_every_real_has_a_unit_with_si_exponents_and_a_declared_type(built, model):
+    from lxml import etree
+
+    root = etree.fromstring(zipfile.ZipFile(built[model]).read("modelDescription.xml"))
+    units = {u.get("name"): u for u in root.iterfind("UnitDefinitions/Unit")}
+    types = {t.get("name"): t[0] for t in root.iterfind("TypeDefinitions/SimpleType")}
+    reals = root.findall("ModelVariables/ScalarVariable/Real")
+    assert reals
+    for real in reals:
+        name, unit = real.getparent().get("name"), real.get("unit")
+        assert unit in units, name
+        want = build_fmus.UNITS[unit]
+        base = units[unit].find("BaseUnit")
+        if want.base is None:       # the path parameter s: m in Move/Lift, rad in Slide
+            assert base is None and name in ("s", "s_dot")
+        else:
+            assert {k: int(e) for k, e in base.attrib.items()} == want.base, name
+        if want.quantity:
+            t = types[real.get("declaredType")]
+            assert (t.get("quantity"), t.get("unit")) == (want.quantity, unit), name
+        else:
+            assert real.get("declaredType") is None
+    assert {u for u in units} == {r.get("unit") for r in reals}      # no unused definitions
+    for quantity, unit in (("Angle", "rad"), ("Length", "m"), ("Torque", "N.m")):
+        if model == "WallMoPlant":
+            assert types[quantity].get("unit") == unit
+    mass = [r for r in reals if r.getparent().get("name") == "payload"]
+    if model == "WallMoPlant":
+        assert units["kg"].find("BaseUnit").attrib == {"kg": "1"} and float(mass[0].get("min")) > 0
+        assert units["N.m"].find("BaseUnit").attrib == {"kg": "1", "m": "2", "s": "-2"}
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_model_structure_lists_every_output_and_the_initial_unknowns(built, model, core):
+    md = read_model_description(str(built[model]))
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    assert [u.variable for u in md.outputs] == outputs
+    assert all(u.dependencies == [] for u in md.outputs)         # no direct feedthrough
+    deps = build_fmus.initial_dependencies(model, core)
+    assert {u.variable.name: tuple(d.name for d in u.dependencies) for u in md.initialUnknowns} == deps
+    assert {v.name for v in outputs if v.initial == "calculated"} == set(deps)
+    if model != "WallMoController":
+        assert deps                                              # their start depends on parameters
 
 
 @pytest.mark.parametrize("model", MODELS)
@@ -45,7 +138,8 @@ def test_units_ranges_and_descriptions_come_from_the_slave_table(built, model, c
         if v.type in ("Integer", "Boolean"):
             assert v.variability == ("fixed" if v.causality == "parameter" else "discrete")
         if v.causality == "output":
-            assert v.initial == "exact" and v.start is not None
+            calculated = v.name in build_fmus.initial_dependencies(model, core)
+            assert (v.initial, v.start is None) == (("calculated", True) if calculated else ("exact", False))
 
 
 def test_guid_is_stable_and_no_generation_date(built):

@@ -8,6 +8,9 @@ from fmpy.fmi1 import FMICallException
 import fmpy.fmi2 as fmi2
 from fmpy.fmi2 import FMU2Slave
 
+import build_fmus
+from wallmo.controller import STRATEGIES
+
 H = 1e-3
 
 
@@ -69,6 +72,63 @@ def logged(tmp_path):
         obj.close()
 
 
+def _perturbed(v):
+    """A value of parameter ``v`` (fmpy ModelVariable) other than its start, inside its range."""
+    if v.type == "Integer":       # never 0: the joystick's scenario 0 needs a profile file
+        return max(k for k in range(int(v.min), int(v.max) + 1) if k not in (int(v.start), 0))
+    start, lo, hi = float(v.start), float(v.min or 0.0), float(v.max) if v.max else 2 * float(v.start) + 1
+    return start + 0.5 * (hi - start) if hi > start else start - 0.5 * (start - lo)
+
+
+def _outputs_after_init(logged, path, start):
+    f = logged(path)
+    f.init(**start)
+    get = {"Real": f.fmu.getReal, "Integer": f.fmu.getInteger, "Boolean": f.fmu.getBoolean}
+    out = {v.name: get[v.type]([v.valueReference])[0] for v in f.md.modelVariables if v.causality == "output"}
+    assert not [m for status, m in f.messages if status >= 2], f.messages
+    return out
+
+
+@pytest.mark.parametrize("model", tuple(build_fmus.SLAVES))
+def test_initial_unknowns_are_what_initialisation_computes(built, logged, core, model):
+    """Outputs declared exact keep their start value whatever the parameters; a changed parameter
+    changes only the initial unknowns that declare it as a dependency."""
+    md = read_model_description(str(built[model]))
+    deps = build_fmus.initial_dependencies(model, core)
+    params = [v for v in md.modelVariables if v.causality == "parameter" and v.type in ("Real", "Integer")]
+    base = _outputs_after_init(logged, built[model], {})
+    starts = {v.name: v.start for v in md.modelVariables if v.causality == "output"}
+    changed_any = set()
+    for p in params:
+        out = _outputs_after_init(logged, built[model], {p.name: _perturbed(p)})
+        changed = {k for k in out if out[k] != base[k]}
+        assert all(p.name in deps.get(k, ()) for k in changed), (p.name, changed)
+        changed_any |= changed
+        for k, value in out.items():
+            if k not in deps:
+                want = {"Real": float, "Integer": int, "Boolean": lambda x: x == "true"}[
+                    next(v.type for v in md.modelVariables if v.name == k)](starts[k])
+                assert value == want, k
+    if model == "WallMoPlant":                     # the start pose and payload show in the outputs
+        assert {"q1", "q2", "q3", "x", "y", "theta", "tau1", "tau2", "tau3"} <= changed_any
+
+
+@pytest.mark.parametrize("model", tuple(build_fmus.SLAVES))
+def test_outputs_change_only_in_do_step(built, logged, model):
+    """ModelStructure says no output depends directly on an input (dependencies=""): setting
+    every input leaves the outputs as they were until the next doStep."""
+    md = read_model_description(str(built[model]))
+    f = logged(built[model])
+    f.init()
+    f.fmu.doStep(0.0, H)
+    names = [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    before = f.real(*names)
+    for v in md.modelVariables:
+        if v.causality == "input":
+            f.set(v.name, {"Real": 0.3, "Integer": 1, "Boolean": True}[v.type])
+    assert f.real(*names) == before
+
+
 def test_plant_holds_its_pose_with_zero_reference(built, core):
     sc = core.scenarios.get("install")
     res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.5, output_interval=H)
@@ -84,7 +144,7 @@ def test_plant_parameters_and_start_values(built, core):
     start = {v.name: v.start for v in md.modelVariables}
     sc = core.scenarios.get("install")
     assert [float(start[f"q{i}_0"]) for i in (1, 2, 3)] == list(sc.q0)
-    assert [float(start[f"q{i}"]) for i in (1, 2, 3)] == list(sc.q0)
+    assert all(start[f"q{i}"] is None for i in (1, 2, 3))            # computed at initialisation
     q0 = (1.1, 0.8, 0.4708)
     res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.05, output_interval=H,
                        start_values={"q1_0": q0[0], "q2_0": q0[1], "q3_0": q0[2], "payload": 130.0})
@@ -156,7 +216,8 @@ def test_plant_discards_a_non_finite_reference(built, logged):
     ("WallMoPlant", {"payload": 200.0}, "payload = 200.0 kg is outside the allowed range [40, 130] kg"),
     ("WallMoPlant", {"h_int": 0.0}, "h_int = 0.0 s must be a finite step > 0 s"),
     ("WallMoPlant", {"q2_0": 0.5}, "q2_0 = 0.5 m is outside the allowed range [0.702, 1.202] m"),
-    ("WallMoController", {"strategy": 5}, "strategy = 5 is outside the allowed range [0, 1]"),
+    ("WallMoController", {"strategy": max(STRATEGIES) + 1},
+     f"strategy = {max(STRATEGIES) + 1} is outside the allowed range [0, {max(STRATEGIES)}]"),
     ("WallMoJoystick", {"scenario": 0}, "scenario = 0 needs profile_file"),
 ])
 def test_bad_parameter_is_logged_and_every_step_discarded(built, logged, model, start, text):
