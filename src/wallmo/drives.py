@@ -59,10 +59,10 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
     positive definite.  The active set is iterated from ``signs`` and, should
     that ever cycle, found by enumerating all 27 sets.
     """
-    for attempt in range(8):
+    for _ in range(8):
         qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
         if new == signs:
-            return qdd, tau, signs
+            return qdd, tau, new
         signs = new
     for signs in _ALL_SIGNS:     # pragma: no cover - a safety net; never seen to trigger
         qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
@@ -72,28 +72,50 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
 
 
 def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
+    """Solve for one active set (scalar code, no lists): (qdd, tau, the active set it implies)."""
     m11, m12, m13, m22, m23, m33 = mterms
-    rows = [[m11, m12, m13], [m12, m22, m23], [m13, m23, m33]]
-    rhs = [0.0, 0.0, 0.0]
-    for i in range(3):
-        if locked[i]:
-            rows[i] = [0.0, 0.0, 0.0]
-            rows[i][i] = 1.0
-        elif signs[i]:
-            rhs[i] = signs[i] * tau_max[i] - bias[i]
-        else:
-            rows[i][i] += d_gain[i]
-            rhs[i] = u[i] - bias[i]
-    (a11, a12, a13), (a21, a22, a23), (a31, a32, a33) = rows
-    qdd = _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, rhs[0], rhs[1], rhs[2])
-    tau = [0.0, 0.0, 0.0]
-    new = [0, 0, 0]
-    for i in range(3):
-        t = u[i] - d_gain[i] * qdd[i]
-        if t > tau_max[i]:
-            new[i], t = 1, tau_max[i]
-        elif t < -tau_max[i]:
-            new[i], t = -1, -tau_max[i]
-        tau[i] = t
-    return qdd, tuple(tau), tuple(new)
-
+    b1, b2, b3 = bias
+    u1, u2, u3 = u
+    d1, d2, d3 = d_gain
+    t1, t2, t3 = tau_max
+    s1, s2, s3 = signs
+    l1, l2, l3 = locked
+    # row i: locked -> qdd_i = 0; saturated -> M_i qdd = +-tau_max_i - b_i; free -> (M_i + D_i e_i) qdd = u_i - b_i
+    a11, a12, a13 = m11, m12, m13
+    if l1:
+        a11, a12, a13, r1 = 1.0, 0.0, 0.0, 0.0
+    elif s1:
+        r1 = s1 * t1 - b1
+    else:
+        a11, r1 = m11 + d1, u1 - b1
+    a21, a22, a23 = m12, m22, m23
+    if l2:
+        a21, a22, a23, r2 = 0.0, 1.0, 0.0, 0.0
+    elif s2:
+        r2 = s2 * t2 - b2
+    else:
+        a22, r2 = m22 + d2, u2 - b2
+    a31, a32, a33 = m13, m23, m33
+    if l3:
+        a31, a32, a33, r3 = 0.0, 0.0, 1.0, 0.0
+    elif s3:
+        r3 = s3 * t3 - b3
+    else:
+        a33, r3 = m33 + d3, u3 - b3
+    qdd = x1, x2, x3 = _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, r1, r2, r3)
+    # tau = clip(u - D qdd), and the active set that implies
+    n1 = n2 = n3 = 0
+    tau1, tau2, tau3 = u1 - d1 * x1, u2 - d2 * x2, u3 - d3 * x3
+    if tau1 > t1:
+        n1, tau1 = 1, t1
+    elif tau1 < -t1:
+        n1, tau1 = -1, -t1
+    if tau2 > t2:
+        n2, tau2 = 1, t2
+    elif tau2 < -t2:
+        n2, tau2 = -1, -t2
+    if tau3 > t3:
+        n3, tau3 = 1, t3
+    elif tau3 < -t3:
+        n3, tau3 = -1, -t3
+    return qdd, (tau1, tau2, tau3), (n1, n2, n3)

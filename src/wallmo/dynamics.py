@@ -22,7 +22,7 @@ the arithmetic at this size); the public ones return numpy arrays.
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import numpy as np
 
@@ -34,17 +34,7 @@ def mass_matrix_terms(q2: float, s3: float, c3: float, p: RobotParams = DEFAULT)
 
     M depends on q2 [m] and q3 (through s3 = sin q3, c3 = cos q3) only.
     """
-    m3, a2, l3 = p.m3, p.a2, p.lc3
-    d2 = q2 - p.lc2
-    m11 = (p.m1 * p.lc1 ** 2 + p.m2 * d2 * d2
-           + m3 * (q2 * q2 + a2 * a2 + l3 * l3 + 2 * q2 * l3 * c3 - 2 * a2 * l3 * s3)
-           + p.I1 + p.I2 + p.I3)
-    m12 = m3 * (a2 - l3 * s3)
-    m13 = m3 * l3 * (q2 * c3 - a2 * s3 + l3) + p.I3
-    m22 = p.m2 + m3
-    m23 = -m3 * l3 * s3
-    m33 = m3 * l3 * l3 + p.I3
-    return m11, m12, m13, m22, m23, m33
+    return arm_model(p).mass(q2, s3, c3)
 
 
 def bias_terms(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT,
@@ -52,41 +42,101 @@ def bias_terms(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT
     """V(q, qd) + g(q) (+ F(qd) if ``friction``): every torque but M qdd [N.m, N, N.m]."""
     q1, q2, q3 = q
     w1, v2, w3 = qd
-    s3, c3 = math.sin(q3), math.cos(q3)
-    m3, a2, l3 = p.m3, p.a2, p.lc3
-    # Partial derivatives of M: dM/dq2 and dM/dq3 (M does not depend on q1).
-    d11_2 = 2 * p.m2 * (q2 - p.lc2) + 2 * m3 * (q2 + l3 * c3)
-    d13_2 = m3 * l3 * c3
-    d11_3 = -2 * m3 * l3 * (q2 * s3 + a2 * c3)
-    d12_3 = -m3 * l3 * c3
-    d13_3 = -m3 * l3 * (q2 * s3 + a2 * c3)
-    d23_3 = -m3 * l3 * c3
-    # V = Mdot qd - 1/2 [qd^T dM/dq_i qd]_i
-    md11 = d11_2 * v2 + d11_3 * w3
-    md12 = d12_3 * w3
-    md13 = d13_2 * v2 + d13_3 * w3
-    md23 = d23_3 * w3
-    v1 = md11 * w1 + md12 * v2 + md13 * w3
-    vv2 = md12 * w1 + md23 * w3 - 0.5 * (d11_2 * w1 * w1 + 2 * d13_2 * w1 * w3)
-    v3 = md13 * w1 + md23 * v2 - 0.5 * (d11_3 * w1 * w1 + 2 * d12_3 * w1 * v2
-                                        + 2 * d13_3 * w1 * w3 + 2 * d23_3 * v2 * w3)
-    g1, g2, g3 = _gravity(q1, q2, q3, p)
-    b1, b2, b3 = v1 + g1, vv2 + g2, v3 + g3
-    if friction:
-        b1 += p.k_f[0] * w1
-        b2 += p.k_f[1] * v2
-        b3 += p.k_f[2] * w3
-    return b1, b2, b3
+    return arm_model(p).bias(q1, q2, q3, math.sin(q3), math.cos(q3), w1, v2, w3, friction)
 
 
-def _gravity(q1: float, q2: float, q3: float, p: RobotParams) -> tuple[float, float, float]:
-    s1, c1 = math.sin(q1), math.cos(q1)
-    c13 = math.cos(q1 + q3)
+class ArmModel(NamedTuple):
+    """Scalar functions of one parameter set, its constants bound once (see :func:`arm_model`)."""
+
+    mass: Callable      #: (q2, s3, c3) -> (M11, M12, M13, M22, M23, M33)
+    bias: Callable      #: (q1, q2, q3, s3, c3, w1, v2, w3, friction=True) -> V + g (+ F)
+    gravity: Callable   #: (q1, q2, q3) -> g(q)
+    terms: Callable     #: (q1, q2, q3, w1, v2, w3) -> ((M11, ..., M33), V + g + F): the plant's call
+
+
+#: arm_model's cache: id(params) -> (params, model); params are immutable, the reference keeps id unique.
+_MODELS: dict[int, tuple[RobotParams, ArmModel]] = {}
+
+
+def arm_model(p: RobotParams = DEFAULT) -> ArmModel:
+    """The closed-form M(q), V + g + F and g(q) of ``p`` as scalar closures (cached per object).
+
+    The one implementation of eq. 5: the public functions call it, and the
+    plant's inner loop holds ``arm_model(p).terms``.  Constant products are
+    formed once, in the order the expressions evaluate them, so the results
+    are those of the plain formulas to the last bit.
+    """
+    hit = _MODELS.get(id(p))
+    if hit is not None and hit[0] is p:
+        return hit[1]
+    if len(_MODELS) >= 64:
+        _MODELS.clear()
+    model = _build_model(p)
+    _MODELS[id(p)] = (p, model)
+    return model
+
+
+def _build_model(p: RobotParams) -> ArmModel:
+    sin, cos = math.sin, math.cos
+    m2, m3, a2, l3, lc2 = p.m2, p.m3, p.a2, p.lc3, p.lc2
+    # mass matrix constants
+    m1lc1 = p.m1 * p.lc1 ** 2
+    a2a2, l3l3, two_a2l3 = a2 * a2, l3 * l3, 2 * a2 * l3
+    I1, I2, I3 = p.I1, p.I2, p.I3
+    m3l3 = m3 * l3
+    m22 = m2 + m3
+    m33 = m3 * l3 * l3 + I3
+    # Coriolis constants (partial derivatives of M)
+    two_m2, two_m3 = 2 * m2, 2 * m3
+    m2_3l3 = -2 * m3 * l3
+    neg_m3l3 = -m3 * l3
+    # gravity constants
     g = p.gravity
-    g3 = g * p.m3 * p.lc3 * c13
-    g2 = g * (p.m2 + p.m3) * s1
-    g1 = g * (p.m1 * p.lc1 * c1 + p.m2 * (q2 - p.lc2) * c1 + p.m3 * (q2 * c1 + p.a2 * s1)) + g3
-    return g1, g2, g3
+    gm3lc3 = g * m3 * l3
+    gm23 = g * (m2 + m3)
+    m1lc1_g = p.m1 * p.lc1
+    kf1, kf2, kf3 = p.k_f
+
+    def mass(q2, s3, c3):
+        d2 = q2 - lc2
+        m11 = (m1lc1 + m2 * d2 * d2
+               + m3 * (q2 * q2 + a2a2 + l3l3 + 2 * q2 * l3 * c3 - two_a2l3 * s3)
+               + I1 + I2 + I3)
+        return (m11, m3 * (a2 - l3 * s3), m3l3 * (q2 * c3 - a2 * s3 + l3) + I3,
+                m22, -m3 * l3 * s3, m33)
+
+    def gravity(q1, q2, q3):
+        s1, c1 = sin(q1), cos(q1)
+        g3 = gm3lc3 * cos(q1 + q3)
+        return (g * (m1lc1_g * c1 + m2 * (q2 - lc2) * c1 + m3 * (q2 * c1 + a2 * s1)) + g3,
+                gm23 * s1, g3)
+
+    def bias(q1, q2, q3, s3, c3, w1, v2, w3, friction=True):
+        # Partial derivatives of M: dM/dq2 and dM/dq3 (M does not depend on q1).
+        d11_2 = two_m2 * (q2 - lc2) + two_m3 * (q2 + l3 * c3)
+        d13_2 = m3l3 * c3
+        t = q2 * s3 + a2 * c3
+        d11_3 = m2_3l3 * t
+        d12_3 = neg_m3l3 * c3       # = d23_3
+        d13_3 = neg_m3l3 * t
+        # V = Mdot qd - 1/2 [qd^T dM/dq_i qd]_i
+        md11 = d11_2 * v2 + d11_3 * w3
+        md12 = d12_3 * w3
+        md13 = d13_2 * v2 + d13_3 * w3
+        v1 = md11 * w1 + md12 * v2 + md13 * w3
+        vv2 = md12 * w1 + md12 * w3 - 0.5 * (d11_2 * w1 * w1 + 2 * d13_2 * w1 * w3)
+        v3 = md13 * w1 + md12 * v2 - 0.5 * (d11_3 * w1 * w1 + 2 * d12_3 * w1 * v2
+                                            + 2 * d13_3 * w1 * w3 + 2 * d12_3 * v2 * w3)
+        g1, g2, g3 = gravity(q1, q2, q3)
+        if friction:
+            return v1 + g1 + kf1 * w1, vv2 + g2 + kf2 * v2, v3 + g3 + kf3 * w3
+        return v1 + g1, vv2 + g2, v3 + g3
+
+    def terms(q1, q2, q3, w1, v2, w3):
+        s3, c3 = sin(q3), cos(q3)
+        return mass(q2, s3, c3), bias(q1, q2, q3, s3, c3, w1, v2, w3)
+
+    return ArmModel(mass, bias, gravity, terms)
 
 
 def mass_matrix(q: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
@@ -102,7 +152,7 @@ def coriolis(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT) 
 
 def gravity(q: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:
     """Gravity torques g(q) [N.m, N, N.m]."""
-    return np.array(_gravity(q[0], q[1], q[2], p))
+    return np.array(arm_model(p).gravity(q[0], q[1], q[2]))
 
 
 def friction(qd: Sequence[float], p: RobotParams = DEFAULT) -> np.ndarray:

@@ -21,7 +21,7 @@ import math
 from typing import Sequence
 
 from .drives import solve_drives
-from .dynamics import bias_terms, gravity, mass_matrix_terms
+from .dynamics import arm_model, gravity
 from .kinematics import check_joint_limits, forward
 from .params import DEFAULT, RobotParams
 
@@ -30,6 +30,8 @@ from .params import DEFAULT, RobotParams
 #: 3.09 ms (40 kg, fastest mode 864 rad/s, zeta 0.43; see
 #: :func:`rk4_stability_limit`); 2 ms keeps a margin for saturation switching.
 H_INT_MAX = 2e-3
+#: No joint locked at an end stop.
+_FREE = (False, False, False)
 
 
 class Plant:
@@ -58,6 +60,10 @@ class Plant:
         self.p = params
         self.h_int = float(h_int)
         self.q0 = q0
+        # the inner loop's constants, looked up once
+        self._terms = arm_model(params).terms
+        self._pid_p, self._pid_i, self._pid_d = params.pid_p, params.pid_i, params.pid_d
+        self._tau_max, self._q_min, self._q_max = params.tau_max, params.q_min, params.q_max
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -69,8 +75,8 @@ class Plant:
         self._x = list(self.q0) + [0.0, 0.0, 0.0] + [float(g[i]) / p.pid_i[i] for i in range(3)]
         self._r_prev = (0.0, 0.0, 0.0)
         self._signs = (0, 0, 0)
-        self._locked = (False, False, False)
-        self._rdot = (0.0, 0.0, 0.0)
+        self._set_locks(_FREE)
+        self._set_rdot((0.0, 0.0, 0.0))
         self._r = (0.0, 0.0, 0.0)
         self._update_outputs()
 
@@ -85,9 +91,9 @@ class Plant:
         self.t = float(s[0])
         self._x = [float(v) for v in s[1:10]]
         self._r_prev = tuple(float(v) for v in s[10:13])
-        self._rdot = tuple(float(v) for v in s[13:16])
+        self._set_rdot(tuple(float(v) for v in s[13:16]))
         self._signs = tuple(int(v) for v in s[16:19])
-        self._locked = tuple(bool(v) for v in s[19:22])
+        self._set_locks(tuple(bool(v) for v in s[19:22]))
         self._r = self._r_prev      # after a step the held reference is the last one
         self._update_outputs()
 
@@ -96,87 +102,118 @@ class Plant:
         """Advance h [s] holding the joint speed reference qd_ref [rad/s, m/s, rad/s]."""
         if not (math.isfinite(h) and h > 0):
             raise ValueError(f"step h = {h!r} s must be > 0 s")
-        r = (float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2]))
+        r1, r2, r3 = float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2])
         n = max(1, math.ceil(h / self.h_int - 1e-9))
         hs = h / n
-        r_prev = self._r_prev
-        self._r = r
-        self._rdot = ((r[0] - r_prev[0]) / h, (r[1] - r_prev[1]) / h, (r[2] - r_prev[2]) / h)
+        p1, p2, p3 = self._r_prev
+        self._r = (r1, r2, r3)
+        self._set_rdot(((r1 - p1) / h, (r2 - p2) / h, (r3 - p3) / h))
         for _ in range(n):
-            self._locked = self._stop_locks()
+            self._set_locks(self._stop_locks())
             self._rk4(hs)
             self._clamp()
-        self._r_prev = r
+        self._r_prev = self._r
         self.t += h
         self._update_outputs()
 
+    def _set_locks(self, locked: tuple[bool, bool, bool]) -> None:
+        self._locked = locked
+        self._any_locked = locked[0] or locked[1] or locked[2]
+
+    def _set_rdot(self, rdot: tuple[float, float, float]) -> None:
+        """The held reference's rate [per s], and the drives' D feedforward D * rdot it gives."""
+        self._rdot = rdot
+        d1, d2, d3 = self._pid_d
+        self._drdot = (d1 * rdot[0], d2 * rdot[1], d3 * rdot[2])
+
     def _deriv(self, x):
-        """State derivative, and the applied torques and active set at state x."""
-        p = self.p
-        q = (x[0], x[1], x[2])
-        qd = (x[3], x[4], x[5])
-        r, rdot = self._r, self._rdot
-        e = (r[0] - qd[0], r[1] - qd[1], r[2] - qd[2])
-        P, I, D = p.pid_p, p.pid_i, p.pid_d
-        u = (P[0] * e[0] + I[0] * x[6] + D[0] * rdot[0],
-             P[1] * e[1] + I[1] * x[7] + D[1] * rdot[1],
-             P[2] * e[2] + I[2] * x[8] + D[2] * rdot[2])
-        mt = mass_matrix_terms(q[1], math.sin(q[2]), math.cos(q[2]), p)
-        bias = bias_terms(q, qd, p)
-        qdd, tau, signs = solve_drives(mt, bias, u, D, p.tau_max, self._signs, self._locked)
+        """State derivative, and the applied torques and active set at state x.
+
+        The inner loop: scalar code, no containers built but the returned tuples.
+        """
+        q1, q2, q3, w1, v2, w3, z1, z2, z3 = x
+        r1, r2, r3 = self._r
+        e1, e2, e3 = r1 - w1, r2 - v2, r3 - w3
+        P1, P2, P3 = self._pid_p
+        I1, I2, I3 = self._pid_i
+        dr1, dr2, dr3 = self._drdot
+        u = (P1 * e1 + I1 * z1 + dr1, P2 * e2 + I2 * z2 + dr2, P3 * e3 + I3 * z3 + dr3)
+        mt, bias = self._terms(q1, q2, q3, w1, v2, w3)
+        qdd, tau, signs = solve_drives(mt, bias, u, self._pid_d, self._tau_max, self._signs, self._locked)
         self._signs = signs
-        zd = tuple(0.0 if (signs[i] and signs[i] * e[i] > 0) else e[i] for i in range(3))
-        if any(self._locked):
-            qd = tuple(0.0 if self._locked[i] else qd[i] for i in range(3))
-        return (qd[0], qd[1], qd[2], qdd[0], qdd[1], qdd[2], zd[0], zd[1], zd[2]), tau, signs
+        s1, s2, s3 = signs
+        # anti-windup: the integrator stops while its drive is saturated and the error pushes further
+        if s1 and s1 * e1 > 0:
+            e1 = 0.0
+        if s2 and s2 * e2 > 0:
+            e2 = 0.0
+        if s3 and s3 * e3 > 0:
+            e3 = 0.0
+        if self._any_locked:
+            lk1, lk2, lk3 = self._locked
+            w1, v2, w3 = (0.0 if lk1 else w1), (0.0 if lk2 else v2), (0.0 if lk3 else w3)
+        return (w1, v2, w3, qdd[0], qdd[1], qdd[2], e1, e2, e3), tau, signs
 
     def _rk4(self, hs: float) -> None:
-        x = self._x
-        k1 = self._deriv(x)[0]
-        x2 = [x[i] + 0.5 * hs * k1[i] for i in range(9)]
-        k2 = self._deriv(x2)[0]
-        x3 = [x[i] + 0.5 * hs * k2[i] for i in range(9)]
-        k3 = self._deriv(x3)[0]
-        x4 = [x[i] + hs * k3[i] for i in range(9)]
-        k4 = self._deriv(x4)[0]
+        x0, x1, x2, x3, x4, x5, x6, x7, x8 = x = self._x
+        deriv = self._deriv
+        h2 = 0.5 * hs
+        k1 = deriv(x)[0]
+        a0, a1, a2, a3, a4, a5, a6, a7, a8 = k1
+        k2 = deriv((x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3, x4 + h2 * a4,
+                    x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, x8 + h2 * a8))[0]
+        b0, b1, b2, b3, b4, b5, b6, b7, b8 = k2
+        k3 = deriv((x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3, x4 + h2 * b4,
+                    x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, x8 + h2 * b8))[0]
+        c0, c1, c2, c3, c4, c5, c6, c7, c8 = k3
+        k4 = deriv((x0 + hs * c0, x1 + hs * c1, x2 + hs * c2, x3 + hs * c3, x4 + hs * c4,
+                    x5 + hs * c5, x6 + hs * c6, x7 + hs * c7, x8 + hs * c8))[0]
+        d0, d1, d2, d3, d4, d5, d6, d7, d8 = k4
         h6 = hs / 6.0
-        self._x = [x[i] + h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]) for i in range(9)]
+        self._x = [x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+                   x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+                   x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+                   x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+                   x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8)]
 
     def _clamp(self) -> None:
         """End stops: clamp each joint into its range, zero its speed into the stop."""
-        x, p = self._x, self.p
-        for i in range(3):
-            lo, hi = p.q_min[i], p.q_max[i]
-            if x[i] >= hi:
-                x[i] = hi
+        x, lo, hi = self._x, self._q_min, self._q_max
+        for i in (0, 1, 2):
+            if x[i] >= hi[i]:
+                x[i] = hi[i]
                 if x[3 + i] > 0.0:
                     x[3 + i] = 0.0
-            elif x[i] <= lo:
-                x[i] = lo
+            elif x[i] <= lo[i]:
+                x[i] = lo[i]
                 if x[3 + i] < 0.0:
                     x[3 + i] = 0.0
 
     def _stop_locks(self) -> tuple[bool, bool, bool]:
         """Joints resting at a stop whose free acceleration points into it."""
-        x, p = self._x, self.p
-        at = [(x[i] >= p.q_max[i] and x[3 + i] >= 0.0) or (x[i] <= p.q_min[i] and x[3 + i] <= 0.0)
-              for i in range(3)]
+        x, lo, hi = self._x, self._q_min, self._q_max
+        if lo[0] < x[0] < hi[0] and lo[1] < x[1] < hi[1] and lo[2] < x[2] < hi[2]:
+            return _FREE
+        at = tuple((x[i] >= hi[i] and x[3 + i] >= 0.0) or (x[i] <= lo[i] and x[3 + i] <= 0.0)
+                   for i in range(3))
         if not any(at):
-            return (False, False, False)
-        self._locked = (False, False, False)
+            return _FREE
+        self._set_locks(_FREE)
         qdd = self._deriv(x)[0][3:6]
-        return tuple(at[i] and (qdd[i] > 0.0 if x[i] >= p.q_max[i] else qdd[i] < 0.0)
+        return tuple(at[i] and (qdd[i] > 0.0 if x[i] >= hi[i] else qdd[i] < 0.0)
                      for i in range(3))
 
     def _update_outputs(self) -> None:
-        x, p = self._x, self.p
+        x = self._x
         _, tau, signs = self._deriv(x)
         self.q = (x[0], x[1], x[2])
         self.qd = (x[3], x[4], x[5])
         self.tau = tau
         self.sat = signs
-        self.stop = tuple(x[i] >= p.q_max[i] or x[i] <= p.q_min[i] for i in range(3))
-        self.pose = forward(self.q, p)
+        lo, hi = self._q_min, self._q_max
+        self.stop = (x[0] >= hi[0] or x[0] <= lo[0], x[1] >= hi[1] or x[1] <= lo[1],
+                     x[2] >= hi[2] or x[2] <= lo[2])
+        self.pose = forward(self.q, self.p)
 
 
 def rk4_stability_limit(plant: Plant) -> float:
