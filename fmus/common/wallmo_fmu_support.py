@@ -206,6 +206,34 @@ class WallMoSlave(Fmi2Slave):
         return False
 
 
+    def _get_fmu_state(self):
+        """pythonfmu's state (every registered variable, parameters included) plus whether the
+        core object exists and why initialisation failed; subclasses add hidden state."""
+        state = super()._get_fmu_state()
+        state["_failed"] = self._failed
+        state["_initialised"] = self._model is not None
+        return state
+
+    def _set_fmu_state(self, state):
+        """Restore the variables, then remake the core object from the restored parameters (so a
+        state restores into any instance of this FMU) and hand it its saved hidden state."""
+        state = dict(state)
+        initialised = bool(state.pop("_initialised", False))
+        hidden = state.pop("_core_state", None)
+        try:
+            super()._set_fmu_state(state)           # unknown keys (e.g. _failed) become attributes
+            self._model = None
+            if initialised and self._failed is None:
+                self._model = self._make()
+                self._restore_hidden(hidden)
+        except Exception as e:        # never raise (see failure()); refuse to step instead
+            self._failed = f"cannot restore the FMU state: {failure(e)}"
+            report(self, self._failed)
+
+    def _restore_hidden(self, hidden) -> None:
+        """Give the remade core object the hidden state saved with it (none by default)."""
+
+
 class CoreStateSlave(WallMoSlave):
     """A WallMoSlave whose FMU state also holds the core object's ``get_state()``."""
 
@@ -214,16 +242,7 @@ class CoreStateSlave(WallMoSlave):
         state["_core_state"] = None if self._model is None else [float(v) for v in self._model.get_state()]
         return state
 
-    def _set_fmu_state(self, state):
-        state = dict(state)
-        core_state = state.pop("_core_state", None)
-        try:
-            super()._set_fmu_state(state)
-            if core_state is not None:
-                if self._model is None:
-                    self._model = self._make()
-                self._model.set_state(tuple(core_state))
-                self._publish(self._model)
-        except Exception as e:        # never raise (see failure()); refuse to step instead
-            self._failed = f"cannot restore the FMU state: {failure(e)}"
-            report(self, self._failed)
+    def _restore_hidden(self, hidden) -> None:
+        if hidden is not None:
+            self._model.set_state(tuple(hidden))
+            self._publish(self._model)

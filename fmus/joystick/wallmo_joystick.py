@@ -82,3 +82,6 @@ class WallMoJoystick(WallMoSlave):
 
     def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
+
+    def _get_fmu_state(self):
+        return {**super()._get_fmu_state(), "_start_time": self._start_time}
