@@ -2,6 +2,7 @@
 
     wallmo run [SCENARIO] [--strategy nominal|paper] [--step H] [--stop-time T] [--out DIR]
     wallmo compare SCENARIO [--step H] [--out DIR]
+    wallmo sweep [--scenario ...] [--strategy ...] [--payload KG ...] [--step H ...] [--sample N]
     wallmo check FILE.ssp
     wallmo build [--force]
     wallmo scenarios
@@ -19,6 +20,7 @@ from typing import Any, Sequence
 
 from . import scenarios
 from .controller import STRATEGIES
+from .params import PAYLOAD_RANGE
 
 #: Summary rows shown, with their labels.
 SUMMARY_ROWS = [
@@ -148,6 +150,44 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from .system import sweep
+
+    strategies = args.strategy or list(STRATEGIES.values())
+    steps = args.step or [scenarios.STEP]
+    if args.sample is not None:
+        if args.sample < 1:
+            raise CliError(f"--sample {args.sample}: need at least 1 case")
+        cases = sweep.sample(args.sample, args.scenario, strategies, steps, args.seed, h_int=args.h_int)
+    else:
+        payloads = args.payload or sweep.even_payloads(args.payloads)
+        cases = sweep.grid(args.scenario, strategies, payloads, steps, h_int=args.h_int)
+    sweep.check_cases(cases)
+    ssp = _ssp_path(args)
+    try:
+        client = sweep.connect(args.scheduler, args.workers)
+    except Exception as e:          # dask raises OSError, TimeoutError or RuntimeError here
+        raise CliError(f"cannot reach the dask scheduler {args.scheduler}: {e}" if args.scheduler
+                       else f"cannot start a Dask LocalCluster: {e}") from None
+    where = args.scheduler or f"a LocalCluster of {len(client.scheduler_info()['workers'])} worker processes"
+    print(f"sweep: {len(cases)} cases on {where}")
+    try:
+        rows = sweep.run_sweep(cases, ssp, client)
+    finally:
+        sweep.close_client(client)
+    out = Path(args.out)
+    written = sweep.write_table(rows, out / "sweep.csv")
+    written.append(sweep.plot_summary(rows, out / "sweep.png", f"wallmo sweep ({len(cases)} cases)"))
+    failed = [r for r in rows if r["status"] != "ok"]
+    print(f"{len(rows) - len(failed)} ok, {len(failed)} failed")
+    for r in failed[:10]:
+        print(f"  case {r['index']} ({r['scenario']}, {r['strategy']}, {r['payload']:g} kg, "
+              f"{r['step']:g} s): {r['error']}")
+    for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
 def cmd_check(args: argparse.Namespace) -> int:
     from .system.ssp import check_ssp
 
@@ -207,6 +247,31 @@ def parser() -> argparse.ArgumentParser:
     cmp_.add_argument("scenario", help=f"one of {', '.join(scenarios.BUILDERS)}")
     scenario_options(cmp_)
     cmp_.set_defaults(func=cmd_compare)
+
+    kg = "-".join(f"{m:g}" for m in PAYLOAD_RANGE)
+    swp = sub.add_parser("sweep", help="run a grid or random sample of cases on Dask: payload x "
+                         "scenario x strategy x step; one table and a summary plot")
+    swp.add_argument("--scenario", nargs="+", default=["lift"], choices=list(scenarios.BUILDERS),
+                     help="scenarios (default: lift)")
+    swp.add_argument("--strategy", nargs="+", choices=list(STRATEGIES.values()),
+                     help="strategies (default: all)")
+    swp.add_argument("--payload", nargs="+", type=float, metavar="KG", help="payloads [kg] of the grid")
+    swp.add_argument("--payloads", type=int, default=4, metavar="N",
+                     help=f"without --payload: N payloads evenly over {kg} kg (default 4)")
+    swp.add_argument("--step", nargs="+", type=float, metavar="H",
+                     help="communication steps [s] (default: 1 ms)")
+    swp.add_argument("--h-int", type=float, metavar="H",
+                     help="plant internal step [s] (default: the scenario's, = the step)")
+    swp.add_argument("--sample", type=int, metavar="N",
+                     help=f"N random cases instead of the grid: payload uniform in {kg} kg")
+    swp.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
+    swp.add_argument("--workers", type=int, metavar="N",
+                     help="worker processes of the LocalCluster (default: one per CPU)")
+    swp.add_argument("--scheduler", metavar="ADDRESS",
+                     help="run on this existing dask.distributed scheduler instead (e.g. tcp://host:8786)")
+    swp.add_argument("--ssp", help="run this SSP file instead of building build/WallMo.ssp")
+    swp.add_argument("--out", default="out", help="output folder (default: out/)")
+    swp.set_defaults(func=cmd_sweep)
 
     chk = sub.add_parser("check", help="check an SSP before running it")
     chk.add_argument("ssp_file")

@@ -1,0 +1,334 @@
+"""Parameter sweeps of the WallMo SSP on Dask: payload x scenario x strategy x step.
+
+A sweep is a list of :class:`Case` (a full grid, :func:`grid`, or a seeded
+random sample, :func:`sample`).  :func:`run_sweep` runs every case as one fmpy
+run of the SSP (:func:`wallmo.system.run.run_fmpy`) on a dask.distributed
+cluster: a LocalCluster of worker *processes* by default (pythonfmu FMUs hold
+the GIL, so threads would not run cases in parallel), or any existing cluster
+by its scheduler address.  The SSP travels to the workers as bytes, so they
+need wallmo installed but no shared file system.
+
+* A case that fails (a refused parameter, a discarded step, even a worker
+  process that dies) becomes a row with ``status = "failed"`` and its error;
+  the sweep goes on.
+* pythonfmu 0.7.0's native library can corrupt the heap when an interpreter
+  that ran FMUs is torn down (PythonFMU #228).  A worker process that ran a
+  case therefore ends without that teardown (:func:`_exit_without_teardown`).
+
+:func:`write_table` writes the rows as CSV (and Parquet if pyarrow is
+installed); :func:`plot_summary` plots path error and time against payload.
+"""
+from __future__ import annotations
+
+import csv
+import hashlib
+import logging
+import math
+import os
+import random
+import socket
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from .. import scenarios
+from ..params import PAYLOAD_RANGE
+
+#: Columns every row has, first in the table; the run's summary keys follow.
+CASE_COLUMNS = ("index", "scenario", "strategy", "payload", "step", "h_int")
+RESULT_COLUMNS = ("status", "error", "wall_s", "worker")
+#: Refresh interval of the progress bar [s].
+_BAR_INTERVAL = 0.1
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run: scenario and strategy names, payload [kg], communication step [s], and the
+    plant's internal step [s] (None: the scenario's default, which is the step)."""
+
+    index: int
+    scenario: str
+    strategy: str
+    payload: float
+    step: float
+    h_int: float | None = None
+
+
+def grid(scenario_names: Sequence[str], strategies: Sequence[str], payloads: Sequence[float],
+         steps: Sequence[float], h_int: float | None = None) -> list[Case]:
+    """Every combination, scenario outermost and step innermost."""
+    cases = [(sc, st, float(m), float(h)) for sc in scenario_names for st in strategies
+             for m in payloads for h in steps]
+    return [Case(i, *c, h_int) for i, c in enumerate(cases)]
+
+
+def sample(n: int, scenario_names: Sequence[str], strategies: Sequence[str], steps: Sequence[float],
+           seed: int = 0, payload_range: tuple[float, float] = PAYLOAD_RANGE,
+           h_int: float | None = None) -> list[Case]:
+    """``n`` cases drawn with ``random.Random(seed)``: payload uniform in ``payload_range`` [kg],
+    scenario, strategy and step uniformly from their lists."""
+    rng = random.Random(seed)
+    lo, hi = payload_range
+    return [Case(i, rng.choice(list(scenario_names)), rng.choice(list(strategies)),
+                 round(rng.uniform(lo, hi), 3), float(rng.choice(list(steps))), h_int)
+            for i in range(n)]
+
+
+def even_payloads(n: int, payload_range: tuple[float, float] = PAYLOAD_RANGE) -> list[float]:
+    """``n`` payloads [kg] evenly spaced over ``payload_range``, ends included."""
+    lo, hi = payload_range
+    if n < 1:
+        raise ValueError(f"need at least 1 payload, got {n}")
+    return [lo] if n == 1 else [lo + (hi - lo) * k / (n - 1) for k in range(n)]
+
+
+# -- on a worker -----------------------------------------------------------------
+
+_SSP_FILES: dict[str, Path] = {}
+
+
+def _local_ssp(data: bytes) -> Path:
+    """The SSP ``data`` as a file of this process (written once per content)."""
+    key = hashlib.sha256(data).hexdigest()[:16]
+    path = _SSP_FILES.get(key)
+    if path is None or not path.is_file():
+        folder = Path(tempfile.mkdtemp(prefix="wallmo_sweep_"))
+        path = folder / f"WallMo_{key}.ssp"
+        path.write_bytes(data)
+        _SSP_FILES[key] = path
+    return path
+
+
+_GUARDED = []
+
+
+def _exit_without_teardown() -> None:
+    """Make this process end without interpreter teardown once it has run FMUs.
+
+    Registered with atexit: when the worker process exits normally, the
+    streams are flushed and the process ends at once (status 0), before the
+    teardown in which pythonfmu 0.7.0's native library can corrupt the heap.
+    """
+    if _GUARDED:
+        return
+    import atexit
+
+    def _exit_now() -> None:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(0)
+
+    atexit.register(_exit_now)
+    _GUARDED.append(True)
+
+
+def run_case(case: Case, ssp: bytes | str | os.PathLike) -> dict[str, Any]:
+    """Run one case (in this process) and return its row; never raises.
+
+    ``ssp`` is the packed SSP, as bytes or a path of this machine.  The row
+    holds the case, ``status`` ("ok" or "failed"), ``error`` (one line),
+    ``wall_s`` (the run's wall time [s]), ``worker`` (host:pid) and the
+    run's summary (see wallmo.analysis.summary; Lift adds its time to
+    y0 + 0.3 m).
+    """
+    from ..analysis import time_to_reach
+    from .run import run_fmpy
+
+    _exit_without_teardown()
+    row: dict[str, Any] = {**asdict(case), "status": "failed", "error": "", "wall_s": math.nan,
+                           "worker": f"{socket.gethostname()}:{os.getpid()}"}
+    t0 = time.perf_counter()
+    try:
+        path = _local_ssp(ssp) if isinstance(ssp, bytes) else Path(ssp)
+        params: dict[str, Any] = {"payload": case.payload}
+        if case.h_int is not None:
+            params["h_int"] = case.h_int
+        run = run_fmpy(path, case.scenario, case.strategy, step=case.step, check=False, **params)
+        row.update(run.summary)
+        if case.scenario == "lift":
+            row["lift_time_0.3m_s"] = time_to_reach(run.data, "y", 0.3)
+        row["status"] = "ok"
+    except Exception as e:          # every failure is a row, never a lost case
+        row["error"] = _one_line(e)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _one_line(e: BaseException) -> str:
+    text = " ".join(str(e).split())
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+# -- on the client ---------------------------------------------------------------
+
+def local_client(n_workers: int | None = None):
+    """A dask.distributed Client on a new LocalCluster of ``n_workers`` single-threaded
+    worker processes (default: one per CPU); its dashboard on a free port, its logs silenced."""
+    from dask.distributed import Client, LocalCluster
+
+    n = n_workers or os.cpu_count() or 1
+    # silence_logs: dask's own shutdown races (a heartbeat to a closing scheduler) would print
+    # tracebacks after a good sweep; a case's failure is in its row, a dead worker's too
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0", silence_logs=logging.CRITICAL)
+    return Client(cluster)
+
+
+def connect(scheduler: str | None = None, n_workers: int | None = None):
+    """A Client of the existing cluster at ``scheduler`` (e.g. "tcp://host:8786"), or of a new
+    LocalCluster (see :func:`local_client`) if it is None.  OSError if it cannot be reached
+    within dask's connect timeout (``distributed.comm.timeouts.connect``)."""
+    if scheduler is None:
+        return local_client(n_workers)
+    from dask.distributed import Client
+
+    return Client(scheduler)
+
+
+def close_client(client) -> None:
+    """Close a client and, if it made it, its LocalCluster."""
+    cluster = client.cluster
+    client.close()
+    if cluster is not None:
+        cluster.close()
+
+
+def run_sweep(cases: Sequence[Case], ssp: str | os.PathLike, client, progress: bool = True
+              ) -> list[dict[str, Any]]:
+    """Run ``cases`` on the cluster of ``client``; one row per case, in case order.
+
+    The SSP is sent to every worker once.  With ``progress`` a text
+    progress bar (dask.distributed.progress) is shown on stdout.  A case
+    whose task itself failed (e.g. its worker process died three times)
+    gets a failed row with the task's error.
+    """
+    from dask.distributed import progress as progress_bar
+    from dask.distributed import wait
+
+    data = Path(ssp).read_bytes()
+    shared = client.scatter(data, broadcast=True)
+    futures = client.map(run_case, list(cases), ssp=shared, pure=False)
+    if progress:
+        progress_bar(futures, interval=_BAR_INTERVAL)
+        print(flush=True)
+        # the scheduler's side of the bar notices its closed connection at its next tick; a
+        # cluster closed before that logs the cancelled feed as an error
+        time.sleep(2.5 * _BAR_INTERVAL)
+    wait(futures)
+    rows = []
+    for case, future in zip(cases, futures):
+        if future.status == "finished":
+            rows.append(future.result())
+        else:
+            rows.append({**asdict(case), "status": "failed", "wall_s": math.nan, "worker": "",
+                         "error": _one_line(future.exception())})
+    return rows
+
+
+def columns(rows: Iterable[dict[str, Any]]) -> list[str]:
+    """The table's columns: the case and result columns, then every other key, sorted."""
+    rows = list(rows)
+    fixed = [*CASE_COLUMNS, *RESULT_COLUMNS]
+    extra = sorted({k for r in rows for k in r} - set(fixed))
+    return fixed + extra
+
+
+def write_table(rows: Sequence[dict[str, Any]], path: str | os.PathLike) -> list[Path]:
+    """Write the rows as CSV at ``path`` and, if pyarrow is installed, as Parquet beside it
+    (same name, .parquet).  Missing values are empty in the CSV, null in Parquet."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cols = columns(rows)
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=cols, restval="")
+        w.writeheader()
+        w.writerows(rows)
+    written = [path]
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        return written
+    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
+    parquet = path.with_suffix(".parquet")
+    pq.write_table(table, parquet)
+    written.append(parquet)
+    return written
+
+
+def read_table(path: str | os.PathLike) -> list[dict[str, Any]]:
+    """Rows of a CSV written by :func:`write_table`, numbers as floats (empty: NaN)."""
+    out = []
+    with open(path, newline="") as f:
+        for row in csv.DictReader(f):
+            out.append({k: _number(v) for k, v in row.items()})
+    return out
+
+
+def _number(v: str) -> Any:
+    if v == "":
+        return math.nan
+    try:
+        return float(v)
+    except ValueError:
+        return v
+
+
+def plot_summary(rows: Sequence[dict[str, Any]], path: str | os.PathLike, title: str = "") -> Path:
+    """Path error, Lift time (to y0 + 0.3 m) and wall time per case against payload.
+
+    One line per scenario, strategy and step (colour: strategy; line style:
+    scenario).  Failed cases are left out and counted in the title.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ok = [r for r in rows if r.get("status") == "ok"]
+    groups: dict[tuple, list] = {}
+    for r in ok:
+        groups.setdefault((r["scenario"], r["strategy"], float(r["step"])), []).append(r)
+    strategies = sorted({k[1] for k in groups})
+    scen = sorted({k[0] for k in groups})
+    colours = {s: f"C{i}" for i, s in enumerate(strategies)}
+    styles = {s: ("-", "--", ":", "-.")[i % 4] for i, s in enumerate(scen)}
+    panels = (("max_path_error_mm", "max path error [mm]"),
+              ("lift_time_0.3m_s", "Lift: time to y0 + 0.3 m [s]"),
+              ("wall_s", "wall time per case [s]"))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    for ax, (key, label) in zip(axes, panels):
+        for (sc, st, h), rs in sorted(groups.items()):
+            pts = sorted((float(r["payload"]), float(r.get(key, math.nan))) for r in rs)
+            pts = [(m, v) for m, v in pts if math.isfinite(v)]
+            if pts:
+                ax.plot(*zip(*pts), styles[sc], marker="o", color=colours[st],
+                        label=f"{sc} {st} h={h * 1e3:g} ms")
+        ax.set_xlabel("payload [kg]")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    if groups:
+        axes[0].legend(fontsize=7)
+    failed = len(rows) - len(ok)
+    fig.suptitle((title + ": " if title else "") + f"{len(ok)} cases" + (f", {failed} failed" if failed else ""))
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def check_cases(cases: Sequence[Case]) -> None:
+    """Raise ValueError for a case whose names are unknown (bad values are left to the run)."""
+    from ..controller import strategy_name
+
+    for c in cases:
+        if c.scenario not in scenarios.BUILDERS:
+            raise ValueError(f"unknown scenario {c.scenario!r}; known: {', '.join(scenarios.BUILDERS)}")
+        strategy_name(c.strategy)

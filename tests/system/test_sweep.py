@@ -1,0 +1,100 @@
+"""`wallmo sweep`: cases on a Dask LocalCluster of worker processes, failures kept, one table."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+import wallmo
+from wallmo.analysis import summary
+from wallmo.controller import STRATEGIES
+from wallmo.params import PAYLOAD_RANGE
+from wallmo.system import sweep
+
+pytest.importorskip("dask.distributed")
+
+
+def test_grid_and_seeded_sample():
+    g = sweep.grid(["lift", "slide"], ["nominal", "paper"], [40.0, 130.0], [1e-3, 2e-3])
+    assert len(g) == 16 and [c.index for c in g] == list(range(16))
+    assert {(c.scenario, c.strategy, c.payload, c.step) for c in g} == {
+        (sc, st, m, h) for sc in ("lift", "slide") for st in ("nominal", "paper")
+        for m in (40.0, 130.0) for h in (1e-3, 2e-3)}
+    a = sweep.sample(50, ["lift", "move"], ["nominal", "paper"], [1e-3, 5e-4], seed=3)
+    assert a == sweep.sample(50, ["lift", "move"], ["nominal", "paper"], [1e-3, 5e-4], seed=3)
+    assert a != sweep.sample(50, ["lift", "move"], ["nominal", "paper"], [1e-3, 5e-4], seed=4)
+    assert all(PAYLOAD_RANGE[0] <= c.payload <= PAYLOAD_RANGE[1] for c in a)
+    assert {c.scenario for c in a} == {"lift", "move"} and {c.step for c in a} == {1e-3, 5e-4}
+    assert sweep.even_payloads(4) == [40.0, 70.0, 100.0, 130.0]
+
+
+def test_small_sweep_on_a_local_cluster(built, tmp_path):
+    strategies = list(STRATEGIES.values())
+    cases = sweep.grid(["lift"], strategies, [40.0, 130.0], [1e-3])
+    # the plant refuses an internal step above 2 ms, and the scenario's default is the step
+    cases.append(sweep.Case(len(cases), "lift", "paper", 90.0, 5e-3))
+    client = sweep.local_client(2)
+    try:
+        rows = sweep.run_sweep(cases, built["ssp"], client, progress=False)
+    finally:
+        sweep.close_client(client)
+    assert [r["index"] for r in rows] == [c.index for c in cases]
+    bad = rows[-1]
+    assert bad["status"] == "failed" and "h_int" in bad["error"] and "0.005" in bad["error"]
+    for case, row in zip(cases[:-1], rows[:-1]):
+        assert row["status"] == "ok", row["error"]
+        # each case ran its FMUs in a worker process, not here
+        assert int(row["worker"].rsplit(":", 1)[1]) != os.getpid()
+        ref = summary(wallmo.simulate("lift", case.strategy, payload=case.payload))
+        assert row["max_path_error_mm"] == pytest.approx(ref["max_path_error_mm"], rel=1e-6)
+        assert row["lift_time_0.3m_s"] > 0 and row["wall_s"] > 0
+    by = {(r["strategy"], r["payload"]): r for r in rows[:-1]}
+    # the payload matters: at 130 kg nominal leaves the path, the paper's law holds it
+    assert by[("nominal", 130.0)]["max_path_error_mm"] > 10 * by[("paper", 130.0)]["max_path_error_mm"]
+    written = sweep.write_table(rows, tmp_path / "sweep.csv")
+    back = sweep.read_table(written[0])
+    assert [r["status"] for r in back] == [r["status"] for r in rows]
+    assert back[0]["max_path_error_mm"] == pytest.approx(rows[0]["max_path_error_mm"], rel=1e-12)
+    png = sweep.plot_summary(rows, tmp_path / "sweep.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def wallmo_cli(*args, env=None):
+    return subprocess.run([sys.executable, "-m", "wallmo.cli", *args], capture_output=True, text=True,
+                          timeout=300, env={**os.environ, **(env or {})})
+
+
+def test_sweep_command_writes_the_table_and_plot(built, tmp_path):
+    p = wallmo_cli("sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path), "--workers", "1",
+                   "--strategy", "nominal", "--payload", "60", "--step", "1e-3", "5e-3")
+    assert p.returncode == 0, p.stderr
+    assert "1 ok, 1 failed" in p.stdout and "h_int" in p.stdout
+    rows = sweep.read_table(tmp_path / "sweep.csv")
+    assert [(r["payload"], r["step"], r["status"]) for r in rows] == [(60.0, 1e-3, "ok"), (60.0, 5e-3, "failed")]
+    assert (tmp_path / "sweep.png").is_file()
+    assert "Traceback" not in p.stderr
+
+
+def test_sweep_command_unreachable_scheduler_is_one_line(built, tmp_path):
+    p = wallmo_cli("sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path), "--scheduler",
+                   "tcp://127.0.0.1:9", env={"DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"})
+    assert p.returncode == 1
+    assert p.stderr.startswith("wallmo: error: cannot reach the dask scheduler tcp://127.0.0.1:9")
+    assert len(p.stderr.strip().splitlines()) == 1
+
+
+def test_sweep_command_on_an_existing_cluster(built, tmp_path):
+    """--scheduler ADDRESS: the cases run on a cluster someone else started (and keeps)."""
+    client = sweep.local_client(1)
+    try:
+        address = client.scheduler.address
+        worker_pids = set(client.run(os.getpid).values())
+        p = wallmo_cli("sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path), "--scheduler", address,
+                       "--strategy", "paper", "--payload", "40", "130")
+        assert p.returncode == 0, p.stderr
+        assert f"2 cases on {address}" in p.stdout and "2 ok, 0 failed" in p.stdout
+        rows = sweep.read_table(tmp_path / "sweep.csv")
+        assert {int(r["worker"].rsplit(":", 1)[1]) for r in rows} <= worker_pids
+        assert len(client.scheduler_info()["workers"]) == 1     # the cluster is still up
+    finally:
+        sweep.close_client(client)
