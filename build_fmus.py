@@ -38,8 +38,8 @@ from pathlib import Path
 from typing import Iterable, NamedTuple
 
 from wallmo.scenarios import SCENARIO_IDS
-from wallmo.system.ssp import (COMPONENTS, NS, PROFILE_NAME, SSD_NAME, ZIP_DATE, check_ssp, embed_profile,  # noqa: F401
-                               embed_profile_in_ssp, fmpy_parameter_set, read_ssv, read_zip,
+from wallmo.system.ssp import (COMPONENTS, NS, PROFILE_NAME, SSD_NAME, ZIP_DATE, bind_parameters,  # noqa: F401
+                               check_ssp, embed_profile, embed_profile_in_ssp, fmpy_parameter_set, read_ssv, read_zip,
                                scenario_values, ssv_text, validate_ssd, write_zip)
 
 ROOT = Path(__file__).resolve().parent
@@ -425,19 +425,19 @@ def connections(tables: dict[str, tuple]) -> list[tuple[str, str, str, str]]:
 
 
 def ssd_text(core=None) -> bytes:
-    """SystemStructure.ssd (SSP 1.0) generated from the slaves' tables and the install scenario."""
+    """SystemStructure.ssd (SSP 1.0) generated from the slaves' tables and the install scenario:
+    connectors with their units, the connections, each component's parameter binding (the
+    install scenario's values), the OSP fixed-step annotation libcosim reads."""
     from lxml import etree
 
     core = core if core is not None else load_core()
     install = core.scenarios.get("install")
     tables = {comp: variables(model, core) for comp, model in COMPONENTS.items()}
+    used_units: set[str] = set()
     ssd, ssc = f"{{{NS['ssd']}}}", f"{{{NS['ssc']}}}"
     root = etree.Element(ssd + "SystemStructureDescription", nsmap=NS, version="1.0", name="WallMo")
     system = etree.SubElement(root, ssd + "System", name="WallMo",
                               description="WallMo glass-panel mounting robot: joystick -> controller -> plant")
-    pb = etree.SubElement(etree.SubElement(system, ssd + "ParameterBindings"), ssd + "ParameterBinding",
-                          source="resources/install.ssv")
-    pb.set("type", "application/x-ssp-parameter-set")
     elements = etree.SubElement(system, ssd + "Elements")
     for comp, model in COMPONENTS.items():
         c = etree.SubElement(elements, ssd + "Component", name=comp,
@@ -446,17 +446,26 @@ def ssd_text(core=None) -> bytes:
         for v in tables[comp]:
             if v.causality in ("input", "output"):
                 k = etree.SubElement(conns, ssd + "Connector", name=v.name, kind=v.causality)
-                etree.SubElement(k, ssc + v.type)
+                t = etree.SubElement(k, ssc + v.type)
+                if v.type == "Real" and UNITS[v.unit].base is not None:   # SSP units need SI exponents
+                    t.set("unit", v.unit)
+                    used_units.add(v.unit)
     conns = etree.SubElement(system, ssd + "Connections")
     for a, av, b, bv in connections(tables):
         etree.SubElement(conns, ssd + "Connection", startElement=a, startConnector=av,
                          endElement=b, endConnector=bv)
+    units = etree.SubElement(root, ssd + "Units")
+    for name in sorted(used_units):
+        u = etree.SubElement(units, ssc + "Unit", name=name)
+        etree.SubElement(u, ssc + "BaseUnit", {k: str(e) for k, e in sorted(UNITS[name].base.items())})
     de = etree.SubElement(root, ssd + "DefaultExperiment", startTime="0.0", stopTime=repr(float(install.stop_time)))
     ann = etree.SubElement(etree.SubElement(de, ssd + "Annotations"), ssc + "Annotation",
                            type="com.opensimulationplatform")
     algo = etree.SubElement(ann, f"{{{NS['osp']}}}Algorithm")
     etree.SubElement(algo, f"{{{NS['osp']}}}FixedStepAlgorithm", baseStepSize=repr(float(install.step)))
-    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+    # the FMUs' defaults are the install scenario, and so are the component-level bindings
+    # (which libcosim applies; fmpy is given its parameter set by wallmo)
+    return bind_parameters(etree.tostring(root), scenario_values("install", core), "install")
 
 
 def ssp_sources(core=None) -> dict[str, bytes]:

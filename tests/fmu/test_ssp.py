@@ -16,6 +16,8 @@ from fmpy.ssp.ssd import read_ssv as fmpy_read_ssv
 from lxml import etree
 
 import build_fmus
+from wallmo.system import ssp as ssp_module
+from wallmo.system.ssp import component_bindings, parameter_set_entries, validate_ssv
 
 NS = build_fmus.NS
 
@@ -28,9 +30,27 @@ def test_ssp_sources_are_up_to_date():
 
 
 def test_ssd_and_ssv_validate_against_fmpys_xsd():
-    assert build_fmus.validate_ssd((build_fmus.SSP_SRC / "SystemStructure.ssd").read_bytes()) == []
+    ssd = (build_fmus.SSP_SRC / "SystemStructure.ssd").read_bytes()
+    assert build_fmus.validate_ssd(ssd) == []
     for name in build_fmus.SSV_SCENARIOS:
+        assert validate_ssv((build_fmus.SSP_SRC / f"{name}.ssv").read_bytes()) == []
         fmpy_read_ssv(str(build_fmus.SSP_SRC / f"{name}.ssv"), validate=True)
+    inline = etree.fromstring(ssd).findall(".//ssd:ParameterBinding/ssd:ParameterValues/ssv:ParameterSet", NS)
+    assert len(inline) == 3
+    for ps in inline:
+        assert validate_ssv(etree.tostring(ps)) == []
+
+
+def test_component_bindings_hold_the_install_scenario():
+    """libcosim applies component-level bindings (and ignores system-level ones): each component
+    binds its share of the install values, under its own variable names; no system binding."""
+    root = etree.parse(str(build_fmus.SSP_SRC / "SystemStructure.ssd")).getroot()
+    assert root.find("ssd:System/ssd:ParameterBindings", NS) is None
+    got = {}
+    for comp, _, ps in component_bindings(root):
+        got.update({f"{comp}.{name}": (kind, text) for name, kind, text, _ in parameter_set_entries(ps)})
+    want = {k: ssp_module._ssv_value_element(v) for k, v in build_fmus.scenario_values("install").items()}
+    assert got == want
 
 
 def test_osp_annotation_is_where_libcosim_reads_it():
@@ -63,23 +83,86 @@ def test_packed_ssp_is_consistent(built):
                      *(f"resources/{s}.ssv" for s in build_fmus.SSV_SCENARIOS)}
 
 
-def _with_ssd(ssp: Path, out: Path, edit) -> Path:
+def _broken(ssp: Path, out: Path, entry: str, old: str, new: str) -> Path:
+    """A copy of ``ssp`` with the first ``old`` in archive entry ``entry`` replaced by ``new``."""
     entries = build_fmus.read_zip(ssp)
-    entries["SystemStructure.ssd"] = edit(entries["SystemStructure.ssd"].decode()).encode()
+    text = entries[entry].decode()
+    assert old in text, (entry, old)
+    entries[entry] = text.replace(old, new, 1).encode()
     build_fmus.write_zip(out, entries)
     return out
 
 
-@pytest.mark.parametrize("old, new, problem", [
-    ('startConnector="knob"', 'startConnector="knobb"', "joystick.knobb is not a declared output"),
-    ('endConnector="sat3"', 'endConnector="sat9"', "controller.sat3 is fed by 0 connections"),
-    ('<ssd:Connector name="sat1" kind="input">\n            <ssc:Boolean/>',
-     '<ssd:Connector name="sat1" kind="input">\n            <ssc:Real/>', "SSD says input Real, FMU says input Boolean"),
-])
-def test_check_ssp_finds_broken_connections(built, tmp_path, old, new, problem):
-    ssp = _with_ssd(built["ssp"], tmp_path / "bad.ssp", lambda t: t.replace(old, new, 1))
+SSD = "SystemStructure.ssd"
+#: The broken variants `wallmo check` must catch: (id, archive entry, old text, new text, message).
+BROKEN = [
+    ("dangling connection", SSD, 'startElement="joystick" startConnector="alpha"',
+     'startElement="joystick" startConnector="alphaa"',
+     "connection joystick.alphaa -> controller.alpha: joystick.alphaa is not a declared output connector"),
+    ("type mismatch", SSD, 'startElement="joystick" startConnector="mode"',
+     'startElement="plant" startConnector="q1"',
+     "connection plant.q1 -> controller.mode: type mismatch, Real -> Integer"),
+    ("unconnected input", SSD,
+     '<ssd:Connection startElement="plant" startConnector="sat1" endElement="controller" endConnector="sat1"/>',
+     "", "input controller.sat1 is fed by 0 connections and bound by no parameter set"),
+    ("unknown parameter", SSD, '<ssv:Parameter name="payload">', '<ssv:Parameter name="payloadd">',
+     "parameter payloadd: component plant (WallMoPlant) has no variable 'payloadd'"),
+    ("unknown parameter in a scenario set", "resources/lift.ssv", 'name="plant.payload"',
+     'name="plant.payloadd"', "resources/lift.ssv line 13: parameter plant.payloadd: component plant "
+     "(WallMoPlant) has no variable 'payloadd'"),
+    ("unit mismatch", SSD, 'startElement="plant" startConnector="q1" endElement="controller" endConnector="q1"',
+     'startElement="plant" startConnector="q2" endElement="controller" endConnector="q1"',
+     "connection plant.q2 -> controller.q1: unit mismatch, m -> rad"),
+    ("connector type", SSD, '<ssd:Connector name="sat2" kind="input">\n            <ssc:Boolean/>',
+     '<ssd:Connector name="sat2" kind="input">\n            <ssc:Real/>',
+     "connector controller.sat2: SSD says input Real, FMU says input Boolean"),
+    ("parameter type", SSD, '<ssv:Real value="90.0"/>', '<ssv:Integer value="90"/>',
+     "parameter payload: the set gives a Integer, plant.payload is Real"),
+    ("parameter range", "resources/lift.ssv", '<ssv:Real value="90.0"/>', '<ssv:Real value="200.0"/>',
+     "parameter plant.payload = 200.0 is outside plant.payload's range [40, 130]"),
+    ("ssv schema", "resources/move.ssv", "<ssv:Parameters>", '<ssv:Parameters bad="1">',
+     "resources/move.ssv line 3: Element '{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
+     "Parameters', attribute 'bad': The attribute 'bad' is not allowed."),
+]
+
+
+@pytest.mark.parametrize("what, entry, old, new, message", BROKEN, ids=[b[0] for b in BROKEN])
+def test_check_ssp_reports_each_broken_variant_with_its_location(built, tmp_path, what, entry, old, new, message):
+    ssp = _broken(built["ssp"], tmp_path / "bad.ssp", entry, old, new)
     problems = build_fmus.check_ssp(ssp)
-    assert any(problem in p for p in problems), problems
+    hits = [p for p in problems if message in p]
+    assert hits, problems
+    assert all(p.startswith((SSD, "resources/", "input ")) for p in problems)
+    if entry == SSD and not message.startswith("input"):
+        # the line of the edited text (for a parameter's value: its Parameter element, one above)
+        line = 1 + build_fmus.read_zip(ssp)[SSD].decode().split(new, 1)[0].count("\n")
+        assert any(p.startswith((f"{SSD} line {line}:", f"{SSD} line {line - 1}:")) for p in hits), (line, hits)
+
+
+@pytest.mark.parametrize("what", ["dangling connection", "type mismatch", "unconnected input", "unknown parameter"])
+def test_fmpy_runs_the_broken_variants_silently_or_fails_without_saying_where(built, tmp_path, what):
+    """What `wallmo check` guards against (fmpy 0.3.32's SSP master, measured): a connection to a
+    connector that does not exist fails with a bare KeyError naming no file or line; the other
+    three run to the end without a word.  The type mismatch feeds q1 = 1.1 rad to the Integer
+    mode (as Move); the unconnected input is wired to the source of the input before it; the
+    unknown parameter is not applied (fmpy applies no SSD bindings at all)."""
+    _, entry, old, new, _ = next(b for b in BROKEN if b[0] == what)
+    ssp = _broken(built["ssp"], tmp_path / "bad.ssp", entry, old, new)
+    values = build_fmus.scenario_values("lift")
+    values["controller.strategy"] = 1
+    ps = build_fmus.fmpy_parameter_set(values)
+    if what == "dangling connection":
+        with pytest.raises(KeyError, match="^'WallMo.joystick.alphaa'$"):
+            simulate_ssp(str(ssp), stop_time=0.05, step_size=1e-3, parameter_set=ps)
+        return
+    bad = simulate_ssp(str(ssp), stop_time=0.05, step_size=1e-3, parameter_set=ps)
+    good = simulate_ssp(str(built["ssp"]), stop_time=0.05, step_size=1e-3, parameter_set=ps)
+    assert len(bad) == len(good) == 50
+    if what == "type mismatch":
+        assert not np.array_equal(bad["plant.y"], good["plant.y"])
+    if what == "unconnected input":       # controller.sat1 carries plant.tau3, the source before it
+        assert np.array_equal(bad["controller.sat1"], bad["plant.tau3"])
+        assert not np.array_equal(bad["plant.y"], good["plant.y"])
 
 
 @pytest.mark.parametrize("name", build_fmus.SSV_SCENARIOS)
@@ -232,3 +315,12 @@ def test_fmpy_ssp_run_with_a_bad_parameter_says_why(built, capfd):
                      parameter_set=build_fmus.fmpy_parameter_set(values))
     err = capfd.readouterr().err
     assert "WallMoPlant 'plant': error: payload = 200.0 kg is outside the allowed range [40, 130] kg" in err
+
+
+def test_wallmo_check_fails_on_a_broken_variant_with_the_message(built, tmp_path):
+    _, entry, old, new, message = BROKEN[0]
+    ssp = _broken(built["ssp"], tmp_path / "bad.ssp", entry, old, new)
+    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "check", str(ssp)], capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 1
+    assert f"{ssp}: {SSD} line " in p.stdout and message in p.stdout and "1 problem(s)" in p.stdout

@@ -9,7 +9,10 @@ write the SSP.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
+import io
+import math
 import os
 import tempfile
 import uuid
@@ -148,28 +151,39 @@ def ssv_text(name: str, values: dict[str, Any]) -> bytes:
     return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
 
 
+def _typed(kind: str, text: str | None, where: str) -> Any:
+    """The Python value of an SSV value element ``kind`` (Real, Integer, Boolean, String)."""
+    if kind == "Real":
+        return float(text)
+    if kind == "Integer":
+        return int(text)
+    if kind == "Boolean":
+        if text not in ("true", "false", "1", "0"):
+            raise ValueError(f"{where}: Boolean value {text!r} is not true/false")
+        return text in ("true", "1")
+    if kind == "String":
+        return text
+    raise ValueError(f"{where}: unsupported parameter type {kind}")
+
+
+def parameter_set_entries(parameter_set) -> list[tuple[str, str, str | None, int]]:
+    """(name, value kind, value text, source line) of each parameter of an ssv:ParameterSet element."""
+    from lxml import etree
+
+    out = []
+    for p in parameter_set.iterfind("ssv:Parameters/ssv:Parameter", NS):
+        elem = p[0] if len(p) else None
+        kind = etree.QName(elem).localname if elem is not None else None
+        out.append((p.get("name"), kind, None if elem is None else elem.get("value"), p.sourceline))
+    return out
+
+
 def read_ssv(path: Path | str) -> dict[str, Any]:
     """Typed values of an .ssv file ('component.variable' -> float/int/bool/str)."""
     from lxml import etree
 
-    out: dict[str, Any] = {}
     root = etree.parse(str(path)).getroot()
-    for p in root.iterfind("ssv:Parameters/ssv:Parameter", NS):
-        elem = p[0]
-        kind, text = etree.QName(elem).localname, elem.get("value")
-        if kind == "Real":
-            out[p.get("name")] = float(text)
-        elif kind == "Integer":
-            out[p.get("name")] = int(text)
-        elif kind == "Boolean":
-            if text not in ("true", "false", "1", "0"):
-                raise ValueError(f"{path}: {p.get('name')}: Boolean value {text!r} is not true/false")
-            out[p.get("name")] = text in ("true", "1")
-        elif kind == "String":
-            out[p.get("name")] = text
-        else:
-            raise ValueError(f"{path}: {p.get('name')}: unsupported parameter type {kind}")
-    return out
+    return {name: _typed(kind, text, f"{path}: {name}") for name, kind, text, _ in parameter_set_entries(root)}
 
 
 def fmpy_parameter_set(values: dict[str, Any]):
@@ -190,69 +204,265 @@ def fmpy_parameter_set(values: dict[str, Any]):
     return ParameterSet(name="wallmo", parameters=params)
 
 
-def validate_ssd(ssd: bytes) -> list[str]:
-    """Problems of an SSD against fmpy's SSP 1.0 XSD (empty if valid)."""
+@functools.lru_cache(maxsize=None)
+def _schema(name: str):
+    """One of the SSP 1.0 XML schemas fmpy ships (e.g. SystemStructureDescription.xsd)."""
     import fmpy.ssp
     from lxml import etree
 
-    schema = etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" / "SystemStructureDescription.xsd"))
-    doc = etree.fromstring(ssd)
-    if schema.validate(doc):
+    return etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" / name))
+
+
+def _validate(doc, schema: str) -> list[str]:
+    """Problems of an XML element against a schema, each 'line N: message' (empty if valid)."""
+    s = _schema(schema)
+    if s.validate(doc):
         return []
-    return [f"line {e.line}: {e.message}" for e in schema.error_log]
+    return [f"line {e.line}: {e.message}" for e in s.error_log]
+
+
+def validate_ssd(ssd: bytes) -> list[str]:
+    """Problems of an SSD against fmpy's SSP 1.0 XSD (empty if valid)."""
+    from lxml import etree
+
+    return _validate(etree.fromstring(ssd), "SystemStructureDescription.xsd")
+
+
+def validate_ssv(ssv: bytes) -> list[str]:
+    """Problems of a parameter set (.ssv) against fmpy's SSP 1.0 XSD (empty if valid)."""
+    from lxml import etree
+
+    return _validate(etree.fromstring(ssv), "SystemStructureParameterValues.xsd")
+
+
+def component_bindings(root) -> list[tuple[str, str, Any]]:
+    """(component, where, ssv:ParameterSet element or source path) of each component-level
+    ParameterBinding of an SSD root element: inline ParameterValues, or a ``source`` .ssv."""
+    out = []
+    for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+        for b in comp.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            where = f"{SSD_NAME} line {b.sourceline}"
+            if b.get("source"):
+                out.append((comp.get("name"), where, b.get("source")))
+            for ps in b.iterfind("ssd:ParameterValues/ssv:ParameterSet", NS):
+                out.append((comp.get("name"), where, ps))
+    return out
+
+
+def bind_parameters(ssd: bytes, values: dict[str, Any], name: str = "wallmo") -> bytes:
+    """The SSD with each component's ParameterBindings replaced by one inline parameter set,
+    ``name``, holding that component's entries of ``values`` ('component.variable' -> value).
+
+    Component-level bindings are the ones libcosim applies (it ignores system-level ones,
+    fmpy ignores both); names inside are the component's variable names.
+    """
+    from lxml import etree
+
+    root = etree.fromstring(ssd, etree.XMLParser(remove_blank_text=True))
+    comps = {c.get("name"): c for c in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS)}
+    per_comp: dict[str, dict[str, Any]] = {}
+    for key, value in values.items():
+        comp, _, var = key.partition(".")
+        if comp not in comps or not var:
+            raise ValueError(f"parameter {key!r}: no component {comp!r} in the SSD")
+        per_comp.setdefault(comp, {})[var] = value
+    ssd_ns, ssv_ns = f"{{{NS['ssd']}}}", f"{{{NS['ssv']}}}"
+    for comp_name, comp in comps.items():
+        for old in comp.findall("ssd:ParameterBindings", NS):
+            comp.remove(old)
+        if comp_name not in per_comp:
+            continue
+        pbs = etree.Element(ssd_ns + "ParameterBindings")
+        pv = etree.SubElement(etree.SubElement(pbs, ssd_ns + "ParameterBinding"), ssd_ns + "ParameterValues")
+        ps = etree.SubElement(pv, ssv_ns + "ParameterSet", version="1.0", name=name)
+        params = etree.SubElement(ps, ssv_ns + "Parameters")
+        for var, value in per_comp[comp_name].items():
+            kind, text = _ssv_value_element(value)
+            etree.SubElement(etree.SubElement(params, ssv_ns + "Parameter", name=var), ssv_ns + kind, value=text)
+        conns = comp.find("ssd:Connectors", NS)
+        if conns is not None:                 # the XSD's order: Connectors, ..., ParameterBindings
+            conns.addnext(pbs)
+        else:
+            comp.insert(0, pbs)
+    return etree.tostring(root, pretty_print=True, xml_declaration=True, encoding="UTF-8")
+
+
+def bound_values(ssp: Path | str) -> dict[str, Any]:
+    """Typed values ('component.variable' -> value) of the SSD's component-level bindings."""
+    from lxml import etree
+
+    out: dict[str, Any] = {}
+    with zipfile.ZipFile(ssp) as zf:
+        root = etree.fromstring(zf.read(SSD_NAME))
+        for comp, where, ps in component_bindings(root):
+            if isinstance(ps, str):
+                ps = etree.fromstring(zf.read(ps))
+            for name, kind, text, _ in parameter_set_entries(ps):
+                out[f"{comp}.{name}"] = _typed(kind, text, f"{where}: {name}")
+    return out
+
+
+def rebind_ssp(ssp: Path | str, values: dict[str, Any], out_ssp: Path | str) -> Path:
+    """Copy an SSP with its SSD's component-level bindings holding ``values`` (see bind_parameters)."""
+    entries = read_zip(Path(ssp))
+    entries[SSD_NAME] = bind_parameters(entries[SSD_NAME], values)
+    write_zip(Path(out_ssp), entries)
+    return Path(out_ssp)
+
+
+def fmu_variables(ssp: Path | str) -> dict[str, dict[str, Any]]:
+    """{component: {variable name: fmpy ModelVariable}} of every component FMU of a packed SSP."""
+    from lxml import etree
+
+    with zipfile.ZipFile(ssp) as zf:
+        root = etree.fromstring(zf.read(SSD_NAME))
+        return {c.get("name"): _model_variables(zf.read(c.get("source")))
+                for c in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS)}
+
+
+def _model_variables(fmu: bytes) -> dict[str, Any]:
+    from fmpy import read_model_description
+
+    return {v.name: v for v in read_model_description(io.BytesIO(fmu), validate=False).modelVariables}
+
+
+def _unit(v) -> str | None:
+    """The unit of an fmpy ModelVariable (its own, or its declared type's)."""
+    return v.unit or (v.declaredType.unit if v.declaredType is not None else None)
+
+
+def _check_parameters(entries, resolve, where: str, models, problems: list[str], bound: set) -> None:
+    """Each parameter of a parameter set exists in its FMU as a parameter or input of the same
+    type, within its range; ``resolve`` maps a name to (component, variable)."""
+    for name, kind, text, line in entries:
+        loc = f"{where} line {line}: parameter {name}"
+        comp, var = resolve(name)
+        if comp not in models:
+            problems.append(f"{loc}: no component {comp!r} in the SSD")
+            continue
+        v = models[comp].get(var)
+        if v is None:
+            problems.append(f"{loc}: component {comp} ({COMPONENTS.get(comp, '?')}) has no variable {var!r}")
+            continue
+        if v.causality not in ("parameter", "input"):
+            problems.append(f"{loc}: {comp}.{var} is an {v.causality}, not a parameter or input")
+            continue
+        if kind != v.type:
+            problems.append(f"{loc}: the set gives a {kind}, {comp}.{var} is {v.type}")
+            continue
+        bound.add((comp, var))
+        try:
+            value = _typed(kind, text, loc)
+        except ValueError as e:
+            problems.append(str(e))
+            continue
+        if kind in ("Real", "Integer"):
+            lo = -math.inf if v.min is None else float(v.min)
+            hi = math.inf if v.max is None else float(v.max)
+            if not lo <= value <= hi:
+                problems.append(f"{loc} = {value!r} is outside {comp}.{var}'s range [{lo:g}, {hi:g}]")
 
 
 def check_ssp(ssp: Path | str) -> list[str]:
-    """Problems of a packed SSP: XSD validity, and every connector and connection end
-    existing in its FMU with matching type and causality (fmpy silently wires a
-    dangling connection to a wrong source).  Empty if all is well.
+    """Problems of a packed SSP, each with its location; empty if all is well.
+
+    * the SSD and every parameter set (inline in the SSD or a .ssv file in the archive) pass
+      the SSP 1.0 XSD;
+    * every component's FMU is in the archive; every connector exists in its FMU with the same
+      causality, type and (if the SSD gives one) unit;
+    * every connection joins a declared output to a declared input of the same type and unit;
+    * every FMU input is fed by exactly one connection or bound by a parameter set;
+    * every parameter a set names exists in its FMU, as a parameter or input, of the same type
+      and within its range.  Component-level sets name the component's variables; system-level
+      sets and the archive's resources/*.ssv name 'component.variable'.
+
+    fmpy silently runs an SSP that breaks any of these (a dangling connection is wired to a
+    wrong source; an unknown parameter is ignored): run this first.
     """
     from lxml import etree
-    from fmpy import read_model_description
 
-    problems = []
+    problems: list[str] = []
     with zipfile.ZipFile(ssp) as zf:
+        archive = set(zf.namelist())
+        if SSD_NAME not in archive:
+            return [f"{SSD_NAME}: not in the archive"]
         ssd = zf.read(SSD_NAME)
-        problems += validate_ssd(ssd)
+        problems += [f"{SSD_NAME} {p}" for p in validate_ssd(ssd)]
         root = etree.fromstring(ssd)
-        models = {}
-        with tempfile.TemporaryDirectory() as tmp:
-            for comp in root.iterfind(".//ssd:Elements/ssd:Component", NS):
-                name, source = comp.get("name"), comp.get("source")
-                if source not in zf.namelist():
-                    problems.append(f"component {name}: {source} is not in the SSP")
+        models: dict[str, dict[str, Any]] = {}
+        declared: dict[tuple[str, str], str] = {}
+        for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+            name, source = comp.get("name"), comp.get("source")
+            if source not in archive:
+                problems.append(f"{SSD_NAME} line {comp.sourceline}: component {name}: {source} is not in the SSP")
+                continue
+            models[name] = _model_variables(zf.read(source))
+            for k in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
+                kname = k.get("name")
+                kind = etree.QName(k[0]).localname if len(k) else None
+                unit = k[0].get("unit") if len(k) else None
+                declared[(name, kname)] = k.get("kind")
+                loc = f"{SSD_NAME} line {k.sourceline}: connector {name}.{kname}"
+                v = models[name].get(kname)
+                if v is None:
+                    problems.append(f"{loc}: no such variable in {source}")
+                elif v.causality != k.get("kind") or v.type != kind:
+                    problems.append(f"{loc}: SSD says {k.get('kind')} {kind}, FMU says {v.causality} {v.type}")
+                elif unit is not None and unit != _unit(v):
+                    problems.append(f"{loc}: SSD says unit {unit}, FMU says {_unit(v)}")
+        fed: dict[tuple[str, str], int] = {}
+        for c in root.iterfind("ssd:System/ssd:Connections/ssd:Connection", NS):
+            a = (c.get("startElement"), c.get("startConnector"))
+            b = (c.get("endElement"), c.get("endConnector"))
+            loc = f"{SSD_NAME} line {c.sourceline}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}"
+            if None in a or None in b:
+                problems.append(f"{loc}: both ends need an element (libcosim requires it)")
+                continue
+            for end, want in ((a, "output"), (b, "input")):
+                if declared.get(end) != want:
+                    problems.append(f"{loc}: {end[0]}.{end[1]} is not a declared {want} connector")
+            va, vb = models.get(a[0], {}).get(a[1]), models.get(b[0], {}).get(b[1])
+            if va is not None and vb is not None:
+                if va.type != vb.type:
+                    problems.append(f"{loc}: type mismatch, {va.type} -> {vb.type}")
+                elif _unit(va) != _unit(vb):
+                    problems.append(f"{loc}: unit mismatch, {_unit(va)} -> {_unit(vb)}")
+            fed[b] = fed.get(b, 0) + 1
+        bound: set[tuple[str, str]] = set()
+        for comp, where, ps in component_bindings(root):
+            if isinstance(ps, str):
+                if ps not in archive:
+                    problems.append(f"{where}: parameter set {ps} is not in the SSP")
                     continue
-                path = Path(tmp) / Path(source).name
-                path.write_bytes(zf.read(source))
-                md = read_model_description(str(path), validate=False)
-                models[name] = {v.name: v for v in md.modelVariables}
-                for k in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
-                    v = models[name].get(k.get("name"))
-                    kind = etree.QName(k[0]).localname if len(k) else None
-                    if v is None:
-                        problems.append(f"connector {name}.{k.get('name')}: no such variable in {source}")
-                    elif v.causality != k.get("kind") or v.type != kind:
-                        problems.append(f"connector {name}.{k.get('name')}: SSD says {k.get('kind')} {kind}, "
-                                        f"FMU says {v.causality} {v.type}")
-    declared = {(c.get("name"), k.get("name")): k.get("kind")
-                for c in root.iterfind(".//ssd:Elements/ssd:Component", NS)
-                for k in c.iterfind("ssd:Connectors/ssd:Connector", NS)}
-    fed = {}
-    for c in root.iterfind(".//ssd:Connections/ssd:Connection", NS):
-        a = (c.get("startElement"), c.get("startConnector"))
-        b = (c.get("endElement"), c.get("endConnector"))
-        if None in a or None in b:
-            problems.append(f"connection {a} -> {b}: both ends need an element (libcosim requires it)")
-            continue
-        for end, want in ((a, "output"), (b, "input")):
-            if declared.get(end) != want:
-                problems.append(f"connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: {end[0]}.{end[1]} "
-                                f"is not a declared {want} connector")
-        va, vb = models.get(a[0], {}).get(a[1]), models.get(b[0], {}).get(b[1])
-        if va is not None and vb is not None and va.type != vb.type:
-            problems.append(f"connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: {va.type} -> {vb.type}")
-        fed[b] = fed.get(b, 0) + 1
-    for end, kind in sorted(declared.items()):
-        if kind == "input" and fed.get(end, 0) != 1:
-            problems.append(f"input {end[0]}.{end[1]} is fed by {fed.get(end, 0)} connections (need 1)")
+                where, ps = ps, etree.fromstring(zf.read(ps))
+                problems += [f"{where} {p}" for p in _validate(ps, "SystemStructureParameterValues.xsd")]
+            else:
+                where = SSD_NAME
+                problems += [f"{SSD_NAME} {p}" for p in _validate(ps, "SystemStructureParameterValues.xsd")]
+            _check_parameters(parameter_set_entries(ps), lambda n, c=comp: (c, n), where, models, problems, bound)
+        system_sets = [b.get("source") for b in root.iterfind("ssd:System/ssd:ParameterBindings/"
+                                                              "ssd:ParameterBinding", NS) if b.get("source")]
+        archive_sets = sorted(n for n in archive if n.startswith("resources/") and n.endswith(".ssv"))
+        for source in dict.fromkeys(system_sets + archive_sets):
+            if source not in archive:
+                problems.append(f"{SSD_NAME}: system parameter set {source} is not in the SSP")
+                continue
+            data = zf.read(source)
+            errors = validate_ssv(data)
+            problems += [f"{source} {p}" for p in errors]
+            if not errors:
+                ps = etree.fromstring(data)
+                _check_parameters(parameter_set_entries(ps), lambda n: tuple(n.split(".", 1)) if "." in n
+                                  else ("", n), source, models, problems,
+                                  bound if source in system_sets else set())
+    for comp, variables in models.items():
+        for v in variables.values():
+            if v.causality != "input":
+                continue
+            n = fed.get((comp, v.name), 0)
+            if n > 1:
+                problems.append(f"input {comp}.{v.name} is fed by {n} connections (need 1)")
+            elif n == 0 and (comp, v.name) not in bound:
+                problems.append(f"input {comp}.{v.name} is fed by 0 connections and bound by no parameter "
+                                f"set: it would stay at its start value {v.start}")
     return problems
