@@ -1,6 +1,7 @@
 """The ``wallmo`` command: build, check, run, compare and plot WallMo scenarios.
 
-    wallmo run [SCENARIO] [--strategy nominal|paper] [--step H] [--stop-time T] [--out DIR]
+    wallmo run [SCENARIO] [--strategy nominal|paper] [--master fmpy|libcosim] [--step H] [--stop-time T]
+               [--out DIR]
     wallmo compare SCENARIO [--step H] [--out DIR]
     wallmo sweep [--scenario ...] [--strategy ...] [--payload KG ...] [--step H ...] [--sample N]
     wallmo check FILE.ssp
@@ -99,12 +100,19 @@ def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
     from .analysis import time_to_reach
     from .system.run import run_fmpy
 
+    runner = run_fmpy
+    if getattr(args, "master", "fmpy") == "libcosim":
+        try:
+            from .system.cosim_libcosim import run_libcosim as runner
+            import libcosimpy  # noqa: F401
+        except ImportError:
+            raise CliError("--master libcosim needs the libcosimpy package (pip install libcosimpy)") from None
     ssp = _ssp_path(args)
     params = _scenario_params(args)
     runs = {}
     for strategy in strategies:
-        run = run_fmpy(ssp, args.scenario, strategy, step=args.step, stop_time=args.stop_time,
-                       **params)
+        run = runner(ssp, args.scenario, strategy, step=args.step, stop_time=args.stop_time,
+                     **params)
         if args.scenario == "lift":
             run.summary["lift_time_0.3m_s"] = time_to_reach(run.data, "y", 0.3)
         runs[strategy] = run
@@ -134,7 +142,7 @@ def _write_outputs(runs, out: Path, scenario: str) -> list[Path]:
 def cmd_run(args: argparse.Namespace) -> int:
     runs = _run_all(args, [args.strategy])
     print(f"{args.scenario}, strategy {args.strategy}, step {runs[args.strategy].step:g} s, "
-          f"fmpy master")
+          f"{runs[args.strategy].master} master")
     print(format_summary({n: r.summary for n, r in runs.items()}))
     for p in _write_outputs(runs, Path(args.out), args.scenario):
         print(f"wrote {p}")
@@ -240,6 +248,8 @@ def parser() -> argparse.ArgumentParser:
     run.add_argument("scenario", nargs="?", default=scenarios.DEFAULT_SCENARIO,
                      help=f"one of {', '.join(scenarios.BUILDERS)} (default: {scenarios.DEFAULT_SCENARIO})")
     run.add_argument("--strategy", default="nominal", choices=list(STRATEGIES.values()))
+    run.add_argument("--master", default="fmpy", choices=["fmpy", "libcosim"],
+                     help="co-simulation master (default: fmpy; libcosim needs libcosimpy)")
     scenario_options(run)
     run.set_defaults(func=cmd_run)
 

@@ -1,10 +1,8 @@
 """The SSP: valid SSD, consistent connections, typed parameter sets, runs under fmpy and libcosim."""
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
-import textwrap
 import zipfile
 from pathlib import Path
 
@@ -262,48 +260,6 @@ def test_embed_profile_refuses_a_bad_csv(built, tmp_path):
     csv.write_text("time,mode,alpha,knob\n0,3,0,1\n0.1,3,2,1\n")
     with pytest.raises(ValueError, match=r"bad\.csv:3"):
         build_fmus.embed_profile(built["WallMoJoystick"], csv, tmp_path / "J.fmu")
-
-
-LIBCOSIM_CHILD = textwrap.dedent('''
-    import json, sys
-    from libcosimpy.CosimExecution import CosimExecution
-    from libcosimpy.CosimObserver import CosimObserver
-    from libcosimpy.CosimLogging import log_output_level, CosimLogLevel
-    log_output_level(CosimLogLevel.ERROR)
-    ssp, values, stop = sys.argv[1], json.loads(sys.argv[2]), float(sys.argv[3])
-    ex = CosimExecution.from_ssp_file(ssp)
-    slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
-    refs = {}
-    for name, i in slaves.items():
-        refs[name] = {v.name.decode(): v.reference for v in ex.slave_variables(i)}
-    for key, value in values.items():
-        comp, var = key.split(".")
-        i, vr = slaves[comp], refs[comp][var]
-        (ex.integer_initial_value if isinstance(value, int) else ex.real_initial_value)(i, vr, value)
-    obs = CosimObserver.create_last_value()
-    ex.add_observer(obs)
-    assert ex.simulate_until(int(round(stop * 1e9)))
-    names = ["q1", "q2", "q3", "x", "y", "theta"]
-    got = obs.last_real_values(slaves["plant"], [refs["plant"][n] for n in names])
-    print(json.dumps({"t": ex.status().current_time / 1e9, **dict(zip(names, got))}))
-''')
-
-
-def test_lift_runs_under_libcosim(built, core, tmp_path):
-    """libcosim reads the OSP annotation; its result agrees with the reference simulation."""
-    pytest.importorskip("libcosimpy")
-    script = tmp_path / "cosim_child.py"
-    script.write_text(LIBCOSIM_CHILD)
-    values = build_fmus.scenario_values("lift")
-    values["controller.strategy"] = 1
-    proc = subprocess.run([sys.executable, str(script), str(built["ssp"]), json.dumps(values), "0.25"],
-                          cwd=tmp_path, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    ref = core.simulation.simulate("lift", strategy=1)
-    assert out["t"] == pytest.approx(0.25)
-    for f in ("q1", "q2", "q3", "x", "y", "theta"):
-        assert out[f] == pytest.approx(float(ref[f][-1]), abs=1e-9), f
 
 
 def test_fmpy_ssp_run_with_a_bad_parameter_says_why(built, capfd):

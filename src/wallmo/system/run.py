@@ -83,18 +83,10 @@ def needs_embedded_profile(scenario: str, params: dict[str, Any]) -> bool:
     return scenario not in scenarios.SCENARIO_IDS.values() or bool(params)
 
 
-def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
-             strategy: str | int = "nominal", step: float | None = None,
-             stop_time: float | None = None, check: bool = True, **params: Any) -> Run:
-    """Run ``scenario`` on the packed SSP under fmpy's master; return the aligned result.
-
-    ``params`` are the scenario's parameters (e.g. ``payload=130``); ``step``
-    [s] and ``stop_time`` [s] default to the scenario's.  The SSP is checked
-    first (fmpy silently runs a broken one).
-    """
-    from fmpy.fmi1 import FMICallException
-    from fmpy.ssp.simulation import simulate_ssp
-
+def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step: float | None,
+                stop_time: float | None, check: bool, params: dict[str, Any]):
+    """(ssp path, Scenario, typed parameter values, number of steps) of a run, the SSP checked
+    first if ``check``; ``step`` and ``stop_time`` are added to ``params``.  RunError on a problem."""
     ssp = Path(ssp)
     if not ssp.is_file():
         raise RunError(f"{ssp}: no such SSP file")
@@ -114,6 +106,22 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     n = int(round(sc.stop_time / sc.step))
     if n < 1:
         raise RunError(f"stop time {sc.stop_time} s is shorter than one step of {sc.step} s")
+    return ssp, sc, values, n
+
+
+def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
+             strategy: str | int = "nominal", step: float | None = None,
+             stop_time: float | None = None, check: bool = True, **params: Any) -> Run:
+    """Run ``scenario`` on the packed SSP under fmpy's master; return the aligned result.
+
+    ``params`` are the scenario's parameters (e.g. ``payload=130``); ``step``
+    [s] and ``stop_time`` [s] default to the scenario's.  The SSP is checked
+    first (fmpy silently runs a broken one).
+    """
+    from fmpy.fmi1 import FMICallException
+    from fmpy.ssp.simulation import simulate_ssp
+
+    ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params)
     messages = io.StringIO()
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
         run_ssp = ssp

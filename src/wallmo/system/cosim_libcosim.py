@@ -1,0 +1,129 @@
+"""Run the WallMo SSP under libcosim (the ``libcosimpy`` wheel), in-process, into wallmo's result form.
+
+libcosim facts this module relies on (libcosimpy 0.0.6, measured):
+
+* it reads the SSD's OSP FixedStepAlgorithm annotation and applies each component's
+  *first* component-level ParameterBinding itself (it ignores system-level ones, and an
+  unknown name only logs a warning: :func:`wallmo.system.ssp.check_ssp` runs first);
+* its C API cannot choose among parameter sets, nor does wallmo set values behind its back:
+  a run whose parameters differ from what the SSP's bindings and the FMU defaults give
+  runs a per-run copy whose bindings hold the run's values
+  (:func:`wallmo.system.ssp.rebind_ssp`).  The install scenario runs WallMo.ssp unchanged;
+* it starts every input at the connected output's initialised value (fmpy: 0.0); the
+  controller ignores its first step's inputs, so the results agree;
+* time is an integer number of nanoseconds, so the step must be a whole number of ns;
+* after step k its last-value observer holds the values at (k + 1) h: row k of the result
+  is at t = (k + 1) h, as in fmpy's aligned result.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import scenarios
+from ..analysis import summary
+from ..controller import strategy_name
+from ..simulation import DTYPE
+from .run import SOURCES, Run, RunError, needs_embedded_profile, prepare_run
+from .ssp import bound_values, embed_profile_in_ssp, fmu_variables, rebind_ssp
+
+NS_PER_S = 1_000_000_000
+
+
+def _start_value(v) -> Any:
+    """The typed start value of an fmpy ModelVariable (None if it has none)."""
+    if v.start is None:
+        return None
+    if v.type == "Real":
+        return float(v.start)
+    if v.type in ("Integer", "Enumeration"):
+        return int(v.start)
+    if v.type == "Boolean":
+        return v.start in (True, "true", "1")
+    return v.start
+
+
+def applies_unchanged(ssp: str | os.PathLike, values: dict[str, Any]) -> bool:
+    """Whether libcosim, running ``ssp`` as it is, starts from ``values`` ('component.variable'
+    -> value): each is the SSD's component-level binding or, if unbound, the FMU's default."""
+    bound = bound_values(ssp)
+    fmus = fmu_variables(ssp)
+    for key, value in values.items():
+        comp, _, var = key.partition(".")
+        have = bound[key] if key in bound else _start_value(fmus[comp][var])
+        if have != value or type(have) is not type(value):
+            return False
+    return True
+
+
+def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
+                 strategy: str | int = "nominal", step: float | None = None,
+                 stop_time: float | None = None, check: bool = True, **params: Any) -> Run:
+    """Run ``scenario`` on the packed SSP under libcosim; return the result (rows from t = h).
+
+    Arguments as :func:`wallmo.system.run.run_fmpy`.
+    """
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy._internal import get_last_error_message
+
+    ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params)
+    step_ns = int(round(sc.step * NS_PER_S))
+    if abs(step_ns - sc.step * NS_PER_S) > 1e-3 or step_ns < 1:
+        raise RunError(f"step {sc.step} s is not a whole number of nanoseconds (libcosim's time unit)")
+    log_output_level(CosimLogLevel.ERROR)
+    messages = io.StringIO()
+    with tempfile.TemporaryDirectory(prefix="wallmo_libcosim_") as tmp:
+        run_ssp = ssp
+        if needs_embedded_profile(scenario, params):
+            csv = Path(tmp) / "profile.csv"
+            sc.profile.to_csv(csv)
+            run_ssp = embed_profile_in_ssp(ssp, csv, Path(tmp) / "profile.ssp")
+        if not applies_unchanged(run_ssp, values):
+            run_ssp = rebind_ssp(run_ssp, values, Path(tmp) / "run.ssp")
+        with contextlib.redirect_stderr(messages):
+            try:
+                ex = CosimExecution.from_ssp_file(str(run_ssp), step_size=step_ns)
+            except AssertionError:
+                raise RunError(f"libcosim cannot load {ssp}: {get_last_error_message()}") from None
+            data = _simulate(ex, CosimObserver.create_last_value(), n, sc.step)
+            if data is None:
+                detail = messages.getvalue().strip().splitlines()
+                raise RunError(f"{detail[-1] if detail else 'a step failed'} "
+                               f"(libcosim: {get_last_error_message()})")
+            del ex
+    return Run(scenario, strategy_name(strategy), "libcosim", sc.step, sc.stop_time, dict(params), data,
+               summary(data, sc.targets), messages.getvalue())
+
+
+def _simulate(ex, observer, n: int, step: float) -> np.ndarray | None:
+    """n steps of ``ex``, recording SOURCES after each; None if a step failed."""
+    ex.add_observer(observer)
+    slaves = {s.name.decode(): s.index for s in ex.slave_infos()}
+    refs = {comp: {v.name.decode(): (v.reference, v.type) for v in ex.slave_variables(i)}
+            for comp, i in slaves.items()}
+    readers = {0: observer.last_real_values, 1: observer.last_integer_values, 3: observer.last_boolean_values}
+    groups: dict[tuple[str, int], list[tuple[str, int]]] = {}
+    for field, (comp, var) in SOURCES.items():
+        if comp not in refs or var not in refs[comp]:
+            raise RunError(f"libcosim's {comp} has no variable {var}: is the SSP a WallMo SSP?")
+        ref, kind = refs[comp][var]
+        groups.setdefault((comp, kind), []).append((field, ref))
+    data = np.zeros(n, DTYPE)
+    data["time"] = (np.arange(n) + 1) * step
+    for k in range(n):
+        if not ex.step():
+            return None
+        row = data[k]
+        for (comp, kind), fields in groups.items():
+            got = readers[kind](slaves[comp], [ref for _, ref in fields])
+            for (field, _), value in zip(fields, got):
+                row[field] = value
+    return data
