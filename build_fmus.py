@@ -1,6 +1,6 @@
 """Build WallMo's three FMUs and the SSP, deterministically and incrementally.
 
-    python build_fmus.py [--out build] [--force]
+    python build_fmus.py [--out build] [--force] [--reference]
     python build_fmus.py --embed-profile my.csv build/WallMoJoystick-my.fmu
 
 Outputs in ``build/``: WallMoPlant.fmu, WallMoController.fmu, WallMoJoystick.fmu
@@ -540,11 +540,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--force", action="store_true", help="rebuild everything")
     ap.add_argument("--embed-profile", nargs=2, metavar=("CSV", "OUT_FMU"),
                     help="also write a joystick FMU copy playing CSV by default")
+    ap.add_argument("--reference", action="store_true",
+                    help="also rewrite each FMU's reference result CSVs and readme variable table in fmus/")
     args = ap.parse_args(argv)
     try:
         paths = build_all(args.out, args.force)
         for p in paths.values():
             print(p)
+        if args.reference:
+            from wallmo.system.reference import write_all
+            for p in write_all({m: paths[m] for m in SLAVES}, ROOT):
+                print(p)
         if args.embed_profile:
             print(embed_profile(paths["WallMoJoystick"], *args.embed_profile))
     except (ValueError, RuntimeError) as e:

@@ -121,13 +121,13 @@ def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
 
 def _write_outputs(runs, out: Path, scenario: str) -> list[Path]:
     from .system.plots import plot_joints, plot_tracking
-    from .system.run import write_csv
+    from .system.run import units_path, write_csv
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, run in runs.items():
         csv = out / ("results.csv" if len(runs) == 1 else f"results_{name}.csv")
-        written.append(write_csv(run.data, csv))
+        written += [write_csv(run.data, csv), units_path(csv)]
     data = {name: run.data for name, run in runs.items()}
     label = f"{scenario} ({', '.join(runs)})"
     written.append(Path(plot_tracking(data, str(out / "tracking.png"), f"{label}: y against y_ref")))

@@ -280,3 +280,16 @@ def test_wallmo_check_fails_on_a_broken_variant_with_the_message(built, tmp_path
                        timeout=120)
     assert p.returncode == 1
     assert f"{ssp}: {SSD} line " in p.stdout and message in p.stdout and "1 problem(s)" in p.stdout
+
+
+def test_result_units_are_the_fmus_units(built):
+    """The units sidecar of a result (wallmo.UNITS) says what the FMU variable behind each
+    column declares; Booleans and Integers are counts or flags, "1"."""
+    from wallmo import UNITS
+    from wallmo.system.run import SOURCES
+
+    fmus = ssp_module.fmu_variables(built["ssp"])
+    assert set(UNITS) == set(SOURCES) | {"time"} and UNITS["time"] == "s"
+    for field, (comp, var) in SOURCES.items():
+        v = fmus[comp][var]
+        assert UNITS[field] == (v.unit if v.type == "Real" else "1"), field

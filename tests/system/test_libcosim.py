@@ -86,6 +86,10 @@ def test_cli_run_with_master_libcosim(built, tmp_path):
     assert p.returncode == 0, p.stderr
     assert "libcosim master" in p.stdout
     data = read_csv(tmp_path / "results.csv")
+    units = (tmp_path / "results.units.csv").read_text().splitlines()
+    assert units[0] == "column,unit" and len(units) == 1 + len(data.dtype.names)
+    assert {"time,s", "q2,m", "tau1,N.m", "s,m|rad", "sat1,1"} <= set(units)
+    assert f"wrote {tmp_path / 'results.units.csv'}" in p.stdout
     fm = run_fmpy(built["ssp"], "lift", "nominal")
     assert max_diff(data, fm.data, POSE) <= 1e-6
     assert json.loads((tmp_path / "summary.json").read_text())["nominal"]["max_path_error_mm"] > 10

@@ -27,7 +27,7 @@ import numpy as np
 from .. import scenarios
 from ..analysis import summary
 from ..controller import STRATEGY_IDS, strategy_name
-from ..simulation import DTYPE, FIELDS
+from ..simulation import DTYPE, FIELDS, UNITS
 from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, scenario_values
 
 #: Source connector of every result field: (component, variable).
@@ -143,10 +143,18 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
                summary(data, sc.targets), messages.getvalue())
 
 
-def write_csv(data: np.ndarray, path: str | os.PathLike) -> Path:
-    """Write a result as CSV with fmpy's writer, atomically (temporary file renamed into place).
+def units_path(path: str | os.PathLike) -> Path:
+    """The units sidecar of a result CSV: ``results.csv`` -> ``results.units.csv``."""
+    path = Path(path)
+    return path.with_name(path.stem + ".units.csv")
 
-    Booleans are written as 0/1 so that fmpy's reader reads them back.
+
+def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] | None = None) -> Path:
+    """Write a result as CSV with fmpy's writer, atomically (temporary file renamed into place),
+    and its units sidecar (:func:`units_path`: columns ``column,unit``, one row per column).
+
+    Booleans are written as 0/1 so that fmpy's reader reads them back.  ``units`` (column ->
+    unit) defaults to :data:`wallmo.UNITS`, the units of a wallmo result.
     """
     from fmpy.util import write_csv as fmpy_write_csv
 
@@ -163,6 +171,8 @@ def write_csv(data: np.ndarray, path: str | os.PathLike) -> Path:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+    units = UNITS if units is None else units
+    units_path(path).write_text("column,unit\n" + "".join(f"{n},{units[n]}\n" for n in data.dtype.names))
     return path
 
 
