@@ -241,8 +241,12 @@ def _accel_bounds(s, sd, q0, p, friction):
     return lo, hi, ilo, ihi
 
 
-def _integrate(distance, q0, p, friction, sd_end, rtol=1e-10, atol=1e-12):
-    """Max-acceleration curve from rest; optional backward min-acceleration curve."""
+def _integrate(distance, q0, p, friction, sd_end, rtol=1e-10, atol=1e-12, sd_max=None):
+    """Max-acceleration curve from rest; optional backward min-acceleration curve.
+
+    ``sd_max`` caps the path speed (the joystick's s_max): the curve then
+    cruises at sd_max from where it reaches it (checked to be feasible).
+    """
 
     def fwd(t, y):
         lo, hi, _, _ = _accel_bounds(y[0], y[1], q0, p, friction)
@@ -259,11 +263,25 @@ def _integrate(distance, q0, p, friction, sd_end, rtol=1e-10, atol=1e-12):
     hit_mvc.terminal = True
     hit_mvc.direction = -1
 
+    def cap(t, y):
+        return y[1] - (math.inf if sd_max is None else sd_max)
+    cap.terminal = True
+    cap.direction = 1
+
     _, hi0, _, _ = _accel_bounds(0.0, 0.0, q0, p, friction)
     if not hi0 > 0.0:
         raise RuntimeError("the arm cannot accelerate along the path from rest")
     sol = solve_ivp(fwd, (0.0, 10.0), [0.0, 0.0], method="DOP853", rtol=rtol, atol=atol,
-                    events=(reach_end, hit_mvc), dense_output=True)
+                    events=(reach_end, hit_mvc, cap), dense_output=True)
+    if sd_max is not None and sol.t_events[2].size:
+        if sd_end is not None:
+            raise ValueError("sd_max and sd_end cannot be combined")
+        t_cap, s_cap = float(sol.t_events[2][0]), float(sol.y_events[2][0][0])
+        for s_i in np.linspace(s_cap, distance, 21):
+            lo, hi, _, _ = _accel_bounds(float(s_i), sd_max, q0, p, friction)
+            if not lo <= 0.0 <= hi:
+                raise RuntimeError(f"cruising at sd_max = {sd_max} m/s is infeasible at s = {s_i:.4g} m")
+        return t_cap + (distance - s_cap) / sd_max, sol
     if sol.t_events[1].size:
         raise RuntimeError(
             f"max-acceleration curve meets the maximum-velocity curve at s = "
@@ -329,7 +347,7 @@ def _integrate(distance, q0, p, friction, sd_end, rtol=1e-10, atol=1e-12):
 def lift_time_optimal(payload: float, distance: float = 0.3, q0=LIFT_Q0,
                       grid: int = DEFAULT_GRID, method: str = "toppra",
                       friction: str = "viscous", sd_end: float | None = None,
-                      p: RobotParams = DEFAULT) -> float:
+                      p: RobotParams = DEFAULT, sd_max: float | None = None) -> float:
     """Minimal time [s] to traverse the Lift path of ``distance`` [m] from rest.
 
     Parameters
@@ -343,15 +361,18 @@ def lift_time_optimal(payload: float, distance: float = 0.3, q0=LIFT_Q0,
         a toppra torque callback that includes friction computes) or "none".
     sd_end: end path velocity [m/s]; None (default) leaves it free (maximal).
     p: robot parameters; the payload replaces p.m3.
+    sd_max: path speed cap [m/s] (the joystick's s_max); "integration" only.
     """
     if friction not in FRICTION_MODES:
         raise ValueError(f"friction must be one of {FRICTION_MODES}, got {friction!r}")
     pp = p.with_payload(payload)
     q0 = tuple(float(v) for v in q0)
     if method == "toppra":
+        if sd_max is not None:
+            raise ValueError("sd_max is implemented by method='integration' only")
         return _toppra_solve(float(distance), q0, pp, grid, friction, sd_end)
     if method == "integration":
-        return _integrate(float(distance), q0, pp, friction, sd_end)[0]
+        return _integrate(float(distance), q0, pp, friction, sd_end, sd_max=sd_max)[0]
     raise ValueError(f"method must be 'toppra' or 'integration', got {method!r}")
 
 

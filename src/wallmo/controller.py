@@ -21,6 +21,15 @@ Fig. 10 drives the leader at its torque limit; our drives are speed
 controlled, so the leader is commanded the speed the joystick asks for,
 which it cannot reach, and stays at its limit.
 
+Robust (strategy 2, :mod:`wallmo.pathspeed`): the path speed follows the
+joystick, but its rate of change is bounded so that no drive is asked for
+more effort than it has; the bounds come from the path dynamics identified
+online from the measured efforts.  s integrates the resulting s_dot, so no
+position is slaved to a measurement.  While a drive has saturated anyway the
+pose error across the path is corrected with a higher gain.  A mode change
+waits until the path has come to rest, so a primitive never ends while the
+panel still moves along it.
+
 A mode change starts a new primitive: s = 0 and x_e0 is latched from the
 measured pose.  Mode 0 holds the pose latched when it was entered.
 
@@ -37,10 +46,11 @@ from typing import Sequence
 
 from .kinematics import forward, solve_jacobian
 from .params import DEFAULT, RobotParams
+from .pathspeed import RobustPathSpeed
 from .primitives import BY_MODE, gamma
 
-#: Strategy ids of the controller FMU; 2 and up are reserved for better laws.
-STRATEGIES = {0: "nominal", 1: "paper"}
+#: Strategy ids of the controller FMU.
+STRATEGIES = {0: "nominal", 1: "paper", 2: "robust"}
 STRATEGY_IDS = {name: i for i, name in STRATEGIES.items()}
 MODES = {0: "hold", 1: "move", 2: "slide", 3: "lift"}
 MODE_IDS = {name: i for i, name in MODES.items()}
@@ -71,7 +81,7 @@ class Controller:
     """Path generator + operational-space controller for one of the strategies.
 
     Args:
-        strategy: "nominal" (0) or "paper" (1).
+        strategy: "nominal" (0), "paper" (1) or "robust" (2).
         s_max: maximum path speeds (Move [m/s], Slide [rad/s], Lift [m/s]).
         kp: operational-space gains P = diag(kp) [1/s]; default Table 5.
         params: kinematic parameters (the controller uses no dynamics).
@@ -94,6 +104,7 @@ class Controller:
             raise ValueError(f"kp = {kp!r} must be 3 finite gains >= 0 1/s")
         self.kp = kp
         self.p = params
+        self.robust = RobustPathSpeed(params.tau_max)
         self.reset()
 
     def reset(self) -> None:
@@ -107,11 +118,13 @@ class Controller:
         self.lead = 0
         self.qd_ref = (0.0, 0.0, 0.0)
         self.x_ref = self.y_ref = self.theta_ref = 0.0
+        self.robust.reset()
 
     def get_state(self) -> tuple:
         """All state, as a tuple of numbers."""
         return (self.steps, int(self.started), self.mode, *self.xe0, self.s, self.s_dot,
-                self.lead, *self.qd_ref, self.x_ref, self.y_ref, self.theta_ref)
+                self.lead, *self.qd_ref, self.x_ref, self.y_ref, self.theta_ref,
+                *self.robust.get_state())
 
     def set_state(self, state: Sequence[float]) -> None:
         s = tuple(state)
@@ -120,6 +133,7 @@ class Controller:
         self.s, self.s_dot, self.lead = float(s[6]), float(s[7]), int(s[8])
         self.qd_ref = tuple(float(v) for v in s[9:12])
         self.x_ref, self.y_ref, self.theta_ref = (float(v) for v in s[12:15])
+        self.robust.set_state(s[15:15 + RobustPathSpeed.STATE_SIZE])
 
     def step(self, t: float, h: float, mode: int, alpha: float, knob: float,
              q: Sequence[float], qd: Sequence[float], tau: Sequence[float],
@@ -133,12 +147,18 @@ class Controller:
             return
         pose = forward(q, self.p)
         mode = int(mode)
+        robust = self.strategy == "robust"
         if not self.started or mode != self.mode:
-            self.started = True
-            self.mode = mode
-            self.xe0 = pose
-            self.s = 0.0
-            self.lead = 0
+            if robust and self.started and self.s_dot != 0.0:
+                mode, alpha = self.mode, 0.0     # bring the moving primitive to rest first
+            else:
+                self.started = True
+                self.mode = mode
+                self.xe0 = pose
+                self.s = 0.0
+                self.s_dot = 0.0
+                self.lead = 0
+                self.robust.reset()
         prim = BY_MODE.get(mode)
         if prim is None:            # hold the latched pose
             self.s_dot = 0.0
@@ -146,15 +166,21 @@ class Controller:
             self._track(self.xe0, (0.0, 0.0, 0.0), pose, q)
             return
         sd0 = alpha * knob * self.s_max[mode - 1]
-        lead, s, sd = 0, self.s + sd0 * h, sd0
-        if self.strategy == "paper" and sd0 != 0.0:
-            lead, s, sd = self._paper_leader(prim, q, qd, sat, sd0, s)
+        if robust:
+            sdd = self.robust.step(sd0, self.s_dot, tau, sat, h)
+            sd = sd0 if self.robust.free else self.s_dot + sdd * h
+            lead, s = self.robust.lead, self.s + sd * h
+        else:
+            lead, s, sd = 0, self.s + sd0 * h, sd0
+            if self.strategy == "paper" and sd0 != 0.0:
+                lead, s, sd = self._paper_leader(prim, q, qd, sat, sd0, s)
         # joint-limit guard (issue 6): may hold s at the workspace boundary.
         self.lead, self.s, self.s_dot = lead, s, sd
         tangent = prim.tangent(s, self.xe0, self.p)
         x_ref = prim.pose(s, self.xe0, self.p)
-        self._track(x_ref, tuple(c * sd for c in tangent), pose, q)
-        if lead:
+        k_normal = self.robust.t.k_normal if robust and self.robust.recovering else 0.0
+        self._track(x_ref, tuple(c * sd for c in tangent), pose, q, tangent, k_normal)
+        if lead and not robust:
             # The leader is asked for the joystick's speed, which it cannot reach.
             err = [self.kp[k] * (x_ref[k] - pose[k]) for k in range(3)]
             qd_joy = solve_jacobian(q, tuple(tangent[k] * sd0 + err[k] for k in range(3)), self.p)
@@ -178,8 +204,20 @@ class Controller:
                 best = (i + 1, s_i, sd_i)
         return best
 
-    def _track(self, x_ref, xd_ref, pose, q) -> None:
-        """Operational-space law qd_ref = J^-1 (xd_ref + P (x_ref - K(q)))."""
+    def _track(self, x_ref, xd_ref, pose, q, tangent=None, k_normal: float = 0.0) -> None:
+        """Operational-space law qd_ref = J^-1 (xd_ref + P (x_ref - K(q)) + K_n e_n).
+
+        e_n is the part of the pose error x_ref - K(q) across the path (normal
+        to ``tangent``, with theta weighted by delta_y, the panel's length);
+        K_n = ``k_normal`` [1/s], 0 except in the robust strategy's recovery.
+        """
         self.x_ref, self.y_ref, self.theta_ref = x_ref
-        v = tuple(xd_ref[k] + self.kp[k] * (x_ref[k] - pose[k]) for k in range(3))
-        self.qd_ref = solve_jacobian(q, v, self.p)
+        e = tuple(x_ref[k] - pose[k] for k in range(3))
+        v = [xd_ref[k] + self.kp[k] * e[k] for k in range(3)]
+        if k_normal:
+            w = (1.0, 1.0, self.p.delta_y ** 2)
+            et = (sum(w[k] * e[k] * tangent[k] for k in range(3))
+                  / sum(w[k] * tangent[k] * tangent[k] for k in range(3)))
+            for k in range(3):
+                v[k] += k_normal * (e[k] - et * tangent[k])
+        self.qd_ref = solve_jacobian(q, tuple(v), self.p)

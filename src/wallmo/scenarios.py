@@ -81,22 +81,28 @@ class Scenario:
         return replace(self, **changes)
 
 
-def _ramp_profile(mode: int, ramp: float, alpha: float, knob: float, stop_time: float) -> Profile:
+def _ramp_profile(mode: int, ramp: float, alpha: float, knob: float, stop_time: float,
+                  hold: float | None = None) -> Profile:
+    """Stick from 0 to alpha over ``ramp`` [s]; held, or after ``hold`` [s] back to 0 over ``ramp``."""
     rows = [(0.0, mode, 0.0, knob), (ramp, mode, alpha, knob)]
-    if stop_time > ramp:
-        rows.append((stop_time, mode, alpha, knob))
+    if hold is not None:
+        rows += [(ramp + hold, mode, alpha, knob), (2 * ramp + hold, mode, 0.0, knob)]
+    if stop_time > rows[-1][0]:
+        rows.append((stop_time, mode, rows[-1][2], knob))
     return Profile.from_rows(rows, source=f"<mode {mode} ramp>")
 
 
 def _single(name: str, mode: int, s_max_default: float, q0=LIFT_Q0, payload=DEFAULT.m3,
             s_max: float | None = None, step=STEP, stop_time=0.25, ramp=0.2, alpha=1.0,
-            knob=1.0, h_int: float | None = None) -> Scenario:
+            knob=1.0, h_int: float | None = None, hold: float | None = None) -> Scenario:
     speeds = list(OPERATOR_S_MAX)
     if mode:
         speeds[mode - 1] = s_max_default if s_max is None else float(s_max)
     q0 = tuple(float(v) for v in q0)
     check_joint_limits(q0, DEFAULT)
-    return Scenario(name, q0, _ramp_profile(mode, ramp, alpha, knob, stop_time), tuple(speeds),
+    if hold is not None and not (math.isfinite(hold) and hold >= 0):
+        raise ValueError(f"{name}: hold = {hold!r} s must be >= 0 s (or None: the stick stays deflected)")
+    return Scenario(name, q0, _ramp_profile(mode, ramp, alpha, knob, stop_time, hold), tuple(speeds),
                     float(payload), float(stop_time), float(step),
                     float(step if h_int is None else h_int))
 

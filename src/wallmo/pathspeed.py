@@ -1,0 +1,283 @@
+"""Robust path speed (controller strategy 2): the largest path acceleration the drives can give.
+
+Along a primitive's path every joint effort is, to a good approximation,
+affine in the path acceleration the controller commands:
+
+    tau_i(k) = a_i * sdd(k - 2) + b_i(k)                                (1)
+
+a_i = (M q')_i is the path inertia seen by joint i, and b_i collects
+gravity, Coriolis/centrifugal (in sd^2) and friction.  The delay is two
+communication steps: the reference computed at step k is applied by the
+plant over [t_k+1, t_k+2] and its effort is measured at t_k+2.  a_i and b_i
+depend on the payload, which the controller does not know, so
+:class:`EffortModel` identifies them online from the measured efforts (a
+two-state Kalman filter: a drifts slowly, b quickly).
+
+:class:`JointEffortConstraint` turns a joint's model into the interval of
+sdd that keeps its predicted effort within RHO * tau_max; while the drive is
+saturated anyway (its measured effort is clipped, so the demand is not
+observable) it asks sdd to back off instead.  :class:`RobustPathSpeed`
+intersects the three joints' intervals and follows the joystick's path speed
+as closely as the intersection allows, with rate limits that keep the
+lightly damped drive modes (44-138 Hz, zeta down to 0.15) from ringing into
+saturation:
+
+* magnitude growth: |sdd| grows at most GROWTH times per step (from SEED),
+  which identifies the models before the first effort can reach a limit;
+* relaxation: while a bound is active, sdd moves only ETA of the way to a
+  larger bound in one step;
+* jerk: while a bound is active, sdd moves at most KAPPA * (hi - lo) per step.
+
+Nothing here knows a mass or an inertia: it uses the efforts and saturation
+flags the plant measures, and what it learns from them.  When no bound is
+active the joystick sets the path speed exactly, as in the nominal strategy.
+
+Path units: s in m (Move, Lift) or rad (Slide); sdd in m/s^2 or rad/s^2.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Sequence
+
+
+@dataclass(frozen=True)
+class RobustTuning:
+    """Tuning of the robust strategy (dimensionless unless noted).  One set for every payload."""
+
+    rho: float = 0.985          #: fraction of each effort limit the planner aims at
+    eta: float = 0.4            #: relaxation towards a larger bound, per step
+    kappa: float = 0.04         #: largest change of sdd per step, as a fraction of (hi - lo)
+    seed: float = 0.5           #: |sdd| allowed from rest [path unit / s^2]
+    growth: float = 3.0         #: largest growth of |sdd| per step
+    backoff: float = 0.1        #: relative back-off of sdd per step while a drive saturates
+    ident_eps: float = 0.01     #: effort change (fraction of tau_max) that identifies a_i
+    confidence: float = 0.2     #: relative standard deviation of a_i trusted while saturated
+    a_min: float = 1e-4         #: |a_i| (fraction of tau_max per unit sdd) below which joint i has no bound
+    q_a: float = 0.01           #: random walk of a_i per step, relative to |a_i|
+    q_b: float = 0.01           #: random walk of b_i per step, relative to tau_max
+    r: float = 0.003            #: effort measurement noise, relative to tau_max
+    k_normal: float = 25.0      #: gain on the pose error across the path after a saturation [1/s]
+    dwell: int = 5              #: steps a new limiting joint must persist before ``lead`` shows it
+    tie: float = 0.05           #: ``lead`` keeps its joint while that joint's bound is this close (relative)
+
+
+DEFAULT_TUNING = RobustTuning()
+
+
+class EffortModel:
+    """Kalman filter for tau = a * x + b (x: commanded sdd two steps earlier).
+
+    a and b are random walks with standard deviations q_a |a| and q_b tau_max
+    per step; the measurement noise is r tau_max [N.m or N].
+    """
+
+    def __init__(self, tau_max: float, tuning: RobustTuning = DEFAULT_TUNING):
+        self.tau_max = float(tau_max)
+        self.t = tuning
+        self.reset()
+
+    def reset(self) -> None:
+        self.a = 0.0
+        self.b = 0.0
+        self.p = (1e12, 0.0, 0.0, 1e12)     # covariance [[p00, p01], [p10, p11]]
+        self.n = 0
+
+    def update(self, x: float, tau: float) -> None:
+        t, tm = self.t, self.tau_max
+        p00, p01, p10, p11 = self.p
+        if self.n:
+            p00 += (t.q_a * self.a) ** 2 + 1e-12
+            p11 += (t.q_b * tm) ** 2
+        px0 = p00 * x + p01
+        px1 = p10 * x + p11
+        den = (t.r * tm) ** 2 + x * px0 + px1
+        k0, k1 = px0 / den, px1 / den
+        err = tau - (self.a * x + self.b)
+        self.a += k0 * err
+        self.b += k1 * err
+        r0 = x * p00 + p10
+        r1 = x * p01 + p11
+        self.p = (p00 - k0 * r0, p01 - k0 * r1, p10 - k1 * r0, p11 - k1 * r1)
+        self.n += 1
+
+    def a_std(self) -> float:
+        """Standard deviation of the estimate of a."""
+        return math.sqrt(max(self.p[0], 0.0))
+
+
+class JointEffortConstraint:
+    """|tau_i| <= rho tau_max_i on one joint, as an interval of the next sdd."""
+
+    def __init__(self, tau_max: float, tuning: RobustTuning = DEFAULT_TUNING):
+        self.tau_max = float(tau_max)
+        self.t = tuning
+        self.model = EffortModel(tau_max, tuning)
+        self.reset()
+
+    def reset(self) -> None:
+        self.model.reset()
+        self.x_min = self.x_max = 0.0
+
+    def observe(self, x: float, tau: float, sat: bool) -> None:
+        """Learn from the effort tau measured for the sdd x commanded two steps earlier."""
+        if sat:          # clipped: the effort demanded is not observable
+            return
+        if self.model.n == 0:
+            self.x_min = self.x_max = x
+        else:
+            self.x_min, self.x_max = min(self.x_min, x), max(self.x_max, x)
+        self.model.update(x, tau)
+
+    def identified(self) -> bool:
+        """Whether a has been seen to move the effort by ident_eps of its limit."""
+        m = self.model
+        return m.n >= 3 and abs(m.a) * (self.x_max - self.x_min) >= self.t.ident_eps * self.tau_max
+
+    def interval(self, x: float, tau: float, sat: bool) -> tuple[float, float]:
+        """(lo, hi) of the next sdd; x is the sdd whose effort tau is."""
+        t, m, tm = self.t, self.model, self.tau_max
+        a = m.a
+        if sat:
+            sg = 1.0 if tau > 0 else -1.0
+            trusted = (self.identified() and abs(a) > t.a_min * tm
+                       and m.a_std() < t.confidence * abs(a) and sg * a * x > 0)
+            if trusted:      # step back along the model's direction
+                bound = x - sg * math.copysign(1.0, a) * t.backoff * max(abs(x), t.seed)
+                return (-math.inf, bound) if sg * a > 0 else (bound, math.inf)
+            # no trusted model: shrink |sdd| towards 0
+            if x > 0:
+                return -math.inf, 0.5 * x
+            if x < 0:
+                return 0.5 * x, math.inf
+            return -math.inf, math.inf
+        if not self.identified() or abs(a) < t.a_min * tm:
+            return -math.inf, math.inf
+        b = tau - a * x
+        lo, hi = (-t.rho * tm - b) / a, (t.rho * tm - b) / a
+        return (hi, lo) if a < 0 else (lo, hi)
+
+    def get_state(self) -> tuple:
+        m = self.model
+        return (m.a, m.b, *m.p, m.n, self.x_min, self.x_max)
+
+    def set_state(self, s: Sequence[float]) -> None:
+        m = self.model
+        m.a, m.b = float(s[0]), float(s[1])
+        m.p = tuple(float(v) for v in s[2:6])
+        m.n = int(s[6])
+        self.x_min, self.x_max = float(s[7]), float(s[8])
+
+
+class RobustPathSpeed:
+    """Path acceleration for the joystick's path speed within every drive's effort limit.
+
+    Args:
+        tau_max: effort limits of the three drives [N.m, N, N.m] (Table 3).
+        tuning: see :class:`RobustTuning`.
+
+    After :meth:`step`: ``free`` (the joystick's path speed was followed
+    exactly), ``lead`` (0 the joystick sets the path speed, 1-3 the joint
+    whose effort bound is active, shown once it has persisted ``dwell``
+    steps) and ``recovering`` (a drive has saturated since the
+    primitive started: the controller then corrects the pose error across
+    the path with ``tuning.k_normal``).
+    """
+
+    #: Length of :meth:`get_state`.
+    STATE_SIZE = 3 * 9 + 7
+
+    def __init__(self, tau_max: Sequence[float], tuning: RobustTuning = DEFAULT_TUNING):
+        self.t = tuning
+        self.joints = [JointEffortConstraint(tm, tuning) for tm in tau_max]
+        self.reset()
+
+    def reset(self) -> None:
+        """A new primitive: forget the models."""
+        for j in self.joints:
+            j.reset()
+        self.sdd = (0.0, 0.0)        # commanded sdd one and two steps ago
+        self.limit = 0               # the joint whose bound is active (0: none)
+        self.lead = 0
+        self._candidate, self._count = 0, 0
+        self.recovering = False
+        self.free = True
+
+    def step(self, sd_joy: float, sd: float, tau: Sequence[float], sat: Sequence[bool],
+             h: float) -> float:
+        """The sdd for the next step [path unit / s^2].
+
+        sd_joy: the joystick's path speed, sd: the path speed commanded last
+        step, tau and sat: the drives' measured efforts and saturation flags.
+        """
+        t = self.t
+        x = self.sdd[1]              # the sdd whose efforts are measured now
+        lo, hi, who_lo, who_hi = -math.inf, math.inf, 0, 0
+        bounds = []
+        for i, j in enumerate(self.joints):
+            j.observe(x, tau[i], bool(sat[i]))
+            l, u = j.interval(x, tau[i], bool(sat[i]))
+            bounds.append((l, u))
+            if l > lo:
+                lo, who_lo = l, i + 1
+            if u < hi:
+                hi, who_hi = u, i + 1
+        if any(sat):
+            self.recovering = True
+        want = (sd_joy - sd) / h
+        sdd, limit = want, 0
+        if lo <= hi:
+            if sdd > hi:
+                sdd, limit = hi, who_hi
+            elif sdd < lo:
+                sdd, limit = lo, who_lo
+        else:                        # no sdd satisfies every joint: split the difference
+            sdd, limit = 0.5 * (lo + hi), who_hi
+        prev = self.sdd[0]
+        if limit and abs(sdd) > abs(prev) and sdd * prev > 0:
+            sdd = prev + t.eta * (sdd - prev)
+        if (limit or self.limit) and lo <= hi and math.isfinite(lo) and math.isfinite(hi):
+            j = t.kappa * (hi - lo)
+            sdd = min(max(sdd, prev - j), prev + j)
+        cap = max(t.seed, t.growth * abs(prev))
+        sdd = min(max(sdd, -cap), cap)
+        self.limit = limit
+        self.sdd = (sdd, prev)
+        self.free = sdd == want
+        if limit and self.lead and limit != self.lead:
+            # two joints bound sdd almost equally: keep showing the one already shown
+            side = 1 if limit == who_hi and sdd >= hi - abs(hi) * 1e-12 else 0
+            tight = hi if side else lo
+            mine = bounds[self.lead - 1][side]
+            if math.isfinite(tight) and abs(mine - tight) <= t.tie * max(abs(tight), t.seed):
+                limit = self.lead
+        self._show(limit)
+        return sdd
+
+    def _show(self, limit: int) -> None:
+        """``lead`` follows the limiting joint once it has persisted ``dwell`` steps."""
+        if limit == self.lead:
+            self._candidate, self._count = limit, 0
+            return
+        if limit != self._candidate:
+            self._candidate, self._count = limit, 0
+        self._count += 1
+        if self._count >= self.t.dwell:
+            self.lead, self._count = limit, 0
+
+    def get_state(self) -> tuple:
+        out: list = []
+        for j in self.joints:
+            out += j.get_state()
+        return (*out, *self.sdd, self.limit, self.lead, self._candidate, self._count,
+                int(self.recovering))
+
+    def set_state(self, s: Sequence[float]) -> None:
+        s = tuple(s)
+        for i, j in enumerate(self.joints):
+            j.set_state(s[9 * i:9 * i + 9])
+        k = 27
+        self.sdd = (float(s[k]), float(s[k + 1]))
+        self.limit, self.lead = int(s[k + 2]), int(s[k + 3])
+        self._candidate, self._count = int(s[k + 4]), int(s[k + 5])
+        self.recovering = bool(s[k + 6])

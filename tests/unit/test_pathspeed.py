@@ -1,0 +1,150 @@
+"""The robust strategy's path-speed planner (wallmo.pathspeed) and its use in the controller."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wallmo import simulation, study
+from wallmo.analysis import summary
+from wallmo.params import DEFAULT
+from wallmo.pathspeed import DEFAULT_TUNING, EffortModel, JointEffortConstraint, RobustPathSpeed
+
+H = 1e-3
+
+
+def test_effort_model_identifies_an_affine_effort():
+    m = EffortModel(1000.0)
+    for k in range(40):
+        x = 0.5 * k
+        m.update(x, 37.0 * x + 250.0)
+    assert m.a == pytest.approx(37.0, rel=1e-6)
+    assert m.b == pytest.approx(250.0, rel=1e-6)
+
+
+def test_effort_model_keeps_a_while_b_drifts_without_excitation():
+    """A constant sdd cannot tell a from b: the filter must put the drift into b.
+
+    (Least squares with exponential forgetting, tried first, let a drift from
+    -58 to -10 in 40 such steps of a fast Move at 40 kg, and the wrong bound
+    then saturated the drives.)
+    """
+    m = EffortModel(1000.0)
+    for k in range(20):
+        m.update(0.5 * k, 40.0 * 0.5 * k + 300.0)
+    a0 = m.a
+    for k in range(200):       # sdd held at 10, gravity changes the effort by 1 N.m per step
+        m.update(10.0, 40.0 * 10.0 + 300.0 + k)
+    assert m.a == pytest.approx(a0, rel=0.1)
+    assert m.b == pytest.approx(300.0 + 199, abs=0.2 * 199)
+
+
+def _identified(a=50.0, b=200.0, tau_max=1000.0):
+    c = JointEffortConstraint(tau_max)
+    for k in range(10):
+        x = 2.0 * k
+        c.observe(x, a * x + b, False)
+    assert c.identified()
+    return c
+
+
+@pytest.mark.parametrize("a", [50.0, -50.0])
+def test_interval_edges_put_the_predicted_effort_at_rho_tau_max(a):
+    c = _identified(a=a)
+    x = 10.0
+    lo, hi = c.interval(x, a * x + 200.0, False)
+    rho_tm = DEFAULT_TUNING.rho * 1000.0
+    assert sorted([a * lo + 200.0, a * hi + 200.0]) == pytest.approx([-rho_tm, rho_tm])
+
+
+def test_unidentified_joint_does_not_bound():
+    c = JointEffortConstraint(1000.0)
+    assert c.interval(0.0, 100.0, False) == (-math.inf, math.inf)
+
+
+@pytest.mark.parametrize("a, tau, x, expect_hi", [(50.0, 1000.0, 20.0, True),
+                                                  (50.0, -1000.0, -20.0, False),
+                                                  (-50.0, -1000.0, 20.0, True)])
+def test_saturated_joint_backs_off_along_its_model(a, tau, x, expect_hi):
+    c = _identified(a=a)
+    lo, hi = c.interval(x, tau, True)
+    if expect_hi:
+        assert lo == -math.inf and hi == pytest.approx(x - DEFAULT_TUNING.backoff * abs(x))
+    else:
+        assert hi == math.inf and lo == pytest.approx(x + DEFAULT_TUNING.backoff * abs(x))
+
+
+def test_saturated_joint_without_a_trusted_model_shrinks_sdd_towards_zero():
+    c = JointEffortConstraint(1000.0)
+    assert c.interval(8.0, 1000.0, True) == (-math.inf, 4.0)
+    assert c.interval(-8.0, 1000.0, True) == (-4.0, math.inf)
+
+
+def test_planner_follows_the_joystick_when_nothing_binds():
+    p = RobustPathSpeed(DEFAULT.tau_max)
+    sd = 0.0
+    for _ in range(5):            # models unidentified, demand below the seed
+        sdd = p.step(sd + 0.3 * H, sd, (0.0, 0.0, 0.0), (False,) * 3, H)
+        assert p.free and sdd == pytest.approx(0.3)
+        sd += sdd * H
+    assert p.lead == 0
+
+
+def test_planner_grows_sdd_geometrically_from_rest():
+    p = RobustPathSpeed(DEFAULT.tau_max)
+    got = [p.step(10.0, 0.0, (0.0, 0.0, 0.0), (False,) * 3, H) for _ in range(4)]
+    t = DEFAULT_TUNING
+    assert got == pytest.approx([t.seed, t.seed * t.growth, t.seed * t.growth ** 2,
+                                 t.seed * t.growth ** 3])
+
+
+def test_planner_state_round_trip():
+    p = RobustPathSpeed(DEFAULT.tau_max)
+    for k in range(30):
+        p.step(1.0, 0.01 * k, (10.0 * k, -5.0 * k, 1.0), (False, k > 20, False), H)
+    s = p.get_state()
+    assert len(s) == RobustPathSpeed.STATE_SIZE
+    q = RobustPathSpeed(DEFAULT.tau_max)
+    q.set_state(s)
+    assert q.get_state() == s
+    a = [p.step(2.0, 0.3, (300.0, 100.0, 5.0), (False,) * 3, H) for _ in range(5)]
+    b = [q.step(2.0, 0.3, (300.0, 100.0, 5.0), (False,) * 3, H) for _ in range(5)]
+    assert a == b
+
+
+def test_robust_equals_nominal_when_no_drive_saturates():
+    """The install scenario at operator speeds: bit-identical results."""
+    a = simulation.simulate("install", "nominal")
+    b = simulation.simulate("install", "robust")
+    assert not any(np.any(a[f"sat{i}"]) for i in (1, 2, 3))
+    for f in a.dtype.names:
+        assert np.array_equal(a[f], b[f]), f
+
+
+@pytest.mark.parametrize("payload", study.PAYLOADS)
+def test_robust_holds_the_paper_lift_for_every_payload(payload):
+    """The paper's Lift (0.2 s stick ramp, 3 m/s): nominal leaves the path at 90 and 130 kg."""
+    r = simulation.simulate("lift", "robust", payload=payload)
+    s = summary(r)
+    assert s["max_path_error_mm"] <= 1.5
+    assert s["nan_values"] == 0
+    assert all(s[f"end_stop_{i}_s"] == 0 for i in (1, 2, 3))
+
+
+def test_robust_mode_change_waits_until_the_path_is_at_rest():
+    from wallmo.controller import Controller
+
+    c = Controller("robust", s_max=(0.1, 3.0, 3.0))
+    q, qd, tau, sat = (1.1, 0.8, 0.4708), (0.0,) * 3, (475.0, 865.0, 0.0), (False,) * 3
+    c.step(0.0, H, 3, 0.0, 1.0, q, qd, tau, sat)
+    for k in range(1, 4):
+        c.step(k * H, H, 3, 1.0, 1.0, q, qd, tau, sat)
+    assert c.s_dot > 0
+    c.step(4 * H, H, 2, 0.0, 1.0, q, qd, tau, sat)     # the joystick switches to Slide
+    assert c.mode == 3                                   # still braking along Lift
+    for k in range(5, 40):
+        c.step(k * H, H, 2, 0.0, 1.0, q, qd, tau, sat)
+        if c.mode == 2:
+            break
+    assert c.mode == 2 and c.s == 0.0
