@@ -4,7 +4,9 @@ from __future__ import annotations
 import re
 import shutil
 import subprocess
+import sys
 import zipfile
+from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
@@ -20,11 +22,17 @@ def test_fmu_validates(built, model):
     assert validate_fmu(str(built[model])) == []
 
 
+def fmutool(*args: str) -> subprocess.CompletedProcess:
+    """Run fmu-manipulation-toolbox's `fmutool` of this Python environment (a venv need not be on PATH)."""
+    exe = Path(sys.executable).with_name("fmutool")
+    return subprocess.run([str(exe) if exe.exists() else "fmutool", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_fmutool_check_finds_no_error(built, model):
     """fmu-manipulation-toolbox's checker (XSD conformity and FMI 2.0 semantics), as a user runs it."""
-    p = subprocess.run(["fmutool", "-input", str(built[model]), "-check"], capture_output=True, text=True,
-                       timeout=120)
+    p = fmutool("-input", str(built[model]), "-check")
     log = p.stdout + p.stderr
     assert p.returncode == 0, log
     assert "This FMU seems to be compliant with FMI-2.0" in log and "No semantic error" in log, log
@@ -52,7 +60,7 @@ def test_the_checkers_do_find_problems(built, tmp_path):
         return root.find(f"ModelVariables/ScalarVariable[@name='{name}']")
 
     def fmutool_errors(path):
-        p = subprocess.run(["fmutool", "-input", path, "-check"], capture_output=True, text=True, timeout=120)
+        p = fmutool("-input", path, "-check")
         return [line for line in (p.stdout + p.stderr).splitlines() if line.startswith("ERROR")]
 
     bad = broken(lambda r: r.find("UnitDefinitions/Unit[@name='kg']").set("name", "kgg"))

@@ -52,7 +52,7 @@ def test_libcosim_applies_the_component_bindings_itself(built, tmp_path):
     values = parameter_values("lift", "paper", payload=130.0)
     values["joystick.scenario"] = 1          # the lift profile, by id (a payload alone leaves it)
     ssp = ssp_mod.rebind_ssp(built["ssp"], values, tmp_path / "bound.ssp")
-    assert ssp_mod.bound_values(ssp) == values
+    assert ssp_mod.bound_values(ssp) == values and ssp_mod.check_ssp(ssp) == []
     log_output_level(CosimLogLevel.ERROR)
     ex = CosimExecution.from_ssp_file(str(ssp))
     obs = CosimObserver.create_last_value()
