@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Iterable, NamedTuple
 
 from wallmo.scenarios import SCENARIO_IDS
+from wallmo.system import fmi_status
 from wallmo.system.ssp import (COMPONENTS, NS, PROFILE_NAME, SSD_NAME, ZIP_DATE, bind_parameters,  # noqa: F401
                                check_ssp, embed_profile, embed_profile_in_ssp, fmpy_parameter_set, read_ssv, read_zip,
                                scenario_values, ssv_text, validate_ssd, write_zip)
@@ -55,6 +56,9 @@ SLAVES = {
 #: Helpers shared by the slaves: bundled beside the slave script (resources/) in every FMU,
 #: under the private name support_module_name().
 SUPPORT = ROOT / "fmus" / "common" / "wallmo_fmu_support.py"
+#: FMI status front end (C), the FMUs' Linux binary in front of pythonfmu's: a slave's
+#: logged error gives fmi2Error (see wallmo.system.fmi_status).
+FMI_STATUS_SRC = ROOT / "fmus" / "common" / "wallmo_fmi2_status.c"
 #: The module name the slaves import SUPPORT by in the source tree.
 SUPPORT_MODULE = "wallmo_fmu_support"
 #: How the one line of a slave that imports SUPPORT starts (rewritten in the staged copy).
@@ -344,7 +348,7 @@ def _pythonfmu_version() -> str:
 def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
     """Hash of everything an FMU is built from."""
     chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), Path(__file__).read_bytes(),
-              _pythonfmu_version().encode()]
+              _pythonfmu_version().encode(), FMI_STATUS_SRC.read_bytes(), fmi_status.compiler_id().encode()]
     for rel, data in core_files(core_src):
         chunks += [rel.encode(), data]
     return _digest(chunks)
@@ -387,6 +391,7 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         if proc.returncode != 0 or not raw.is_file():
             raise RuntimeError(f"pythonfmu failed to build {model}:\n{proc.stdout}\n{proc.stderr}")
         entries = {k: v for k, v in read_zip(raw).items() if "__pycache__" not in k}
+        entries = fmi_status.wrap_binaries(entries, model, fmi_status.compile_library(FMI_STATUS_SRC))
     guid = str(uuid.uuid5(uuid.NAMESPACE_URL, f"urn:wallmo:{model}:{inputs}"))
     core = load_core(core_src)
     entries["modelDescription.xml"] = postprocess_model_description(

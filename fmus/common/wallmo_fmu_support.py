@@ -144,8 +144,9 @@ def step_error(current_time: float, step_size: float) -> Optional[str]:
 
 
 def report(slave: Fmi2Slave, msg: str) -> None:
-    """Log an error through FMI and also write it to stderr: pythonfmu drops log messages
-    unless the master instantiated with loggingOn, and fmpy's SSP master never does."""
+    """Log an error (status fmi2Error: the FMI front end makes the call return fmi2Error and
+    passes the message to the master's logger even without loggingOn) and also write it to
+    stderr, for masters without a logger and for the unwrapped Windows binary."""
     slave.log(msg, status=Fmi2Status.error)
     print(f"{slave.modelName} '{slave.instance_name}': error: {msg}", file=sys.stderr, flush=True)
 
@@ -161,9 +162,16 @@ class WallMoSlave(Fmi2Slave):
     * ``_publish(model)``: copies the core object's outputs to the output attributes,
     * ``_advance(t, h)``: advances ``self._model`` over the step [t, t + h] and publishes.
 
-    No FMI call ever raises (see failure()): a bad parameter is reported at
-    exit_initialization_mode and then every do_step discards; a bad input or step
-    makes that do_step discard.
+    and may override ``_check_step(t, h)`` (a message if the slave cannot take that
+    communication step, else None).
+
+    No FMI call ever raises (see failure()).  A problem is reported with
+    report() (status fmi2Error) and the call goes on normally: a bad parameter
+    at exit_initialization_mode, after which every do_step fails again; a bad
+    input or step makes that do_step return False and leaves the model as it
+    was.  The FMUs' FMI front end (fmus/common/wallmo_fmi2_status.c) turns a
+    call that reported an error into fmi2Error; pythonfmu's library alone
+    would give fmi2OK and fmi2Discard.
     """
 
     def __init__(self, fmu_tag: str, variables, **kwargs):
@@ -195,7 +203,8 @@ class WallMoSlave(Fmi2Slave):
         elif self._model is None:
             msg = "do_step called before exit_initialization_mode"
         else:
-            msg = first_error(self, self._vars, "input") or step_error(current_time, step_size)
+            msg = (first_error(self, self._vars, "input") or step_error(current_time, step_size)
+                   or self._check_step(current_time, step_size))
         if msg is None:
             try:
                 self._advance(current_time, step_size)
@@ -205,6 +214,9 @@ class WallMoSlave(Fmi2Slave):
         report(self, f"t = {current_time:g} s: {msg}")
         return False
 
+    def _check_step(self, current_time: float, step_size: float) -> Optional[str]:
+        """A message if this slave cannot take the step [t, t + h] (none by default)."""
+        return None
 
     def _get_fmu_state(self):
         """pythonfmu's state (every registered variable, parameters included) plus whether the

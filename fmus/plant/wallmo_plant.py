@@ -10,6 +10,8 @@ from __future__ import annotations
 from wallmo_fmu_support import CoreStateSlave, Var, per_joint  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "plant"
+#: Most internal RK4 steps one communication step may take (keeps a huge h from hanging the host).
+MAX_SUBSTEPS = 100_000
 
 
 def variables(core) -> tuple[Var, ...]:
@@ -68,8 +70,24 @@ class WallMoPlant(CoreStateSlave):
         self._declare()
 
     def _make(self):
-        """A core Plant from the current parameter values (raises ValueError on bad ones)."""
-        return self._core.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload, h_int=self.h_int)
+        """A core Plant from the current parameter values (raises ValueError on bad ones,
+        including a start pose the drives cannot hold against gravity)."""
+        plant = self._core.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload,
+                                       h_int=self.h_int)
+        problem = self._core.limits.hold_problem(plant.q, plant.p)
+        if problem:
+            raise ValueError(problem)
+        return plant
+
+    def _check_step(self, current_time: float, step_size: float):
+        """The internal step may not exceed the communication step, nor split it too finely."""
+        if self.h_int > step_size * (1 + 1e-12):
+            return (f"h_int = {self.h_int!r} s is larger than the communication step "
+                    f"h = {step_size!r} s")
+        if step_size / self.h_int > MAX_SUBSTEPS:
+            return (f"communication step h = {step_size!r} s needs {step_size / self.h_int:.3g} "
+                    f"internal steps of h_int = {self.h_int!r} s; at most {MAX_SUBSTEPS} are taken")
+        return None
 
     def _publish(self, plant) -> None:
         """Copy the plant's state to the output attributes."""

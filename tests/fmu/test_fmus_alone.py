@@ -1,4 +1,4 @@
-"""Each FMU alone under fmpy: simulate_fmu runs, bad inputs are discarded with a message."""
+"""Each FMU alone under fmpy: simulate_fmu runs, outputs and state behave (bad inputs: test_errors.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -9,15 +9,14 @@ import fmpy.fmi2 as fmi2
 from fmpy.fmi2 import FMU2Slave
 
 import build_fmus
-from wallmo.controller import STRATEGIES
 
 H = 1e-3
 
 
 class Logged:
-    """An fmpy FMU2Slave with logging on, collecting (status, message) pairs."""
+    """An fmpy FMU2Slave (logging on by default) collecting the (status, message) pairs it logs."""
 
-    def __init__(self, fmu_path, tmp_path):
+    def __init__(self, fmu_path, tmp_path, logging=True):
         self.md = read_model_description(str(fmu_path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.messages: list[tuple[int, str]] = []
@@ -28,7 +27,7 @@ class Logged:
         cb.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
         cb.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
         self._callbacks = cb                     # keep the ctypes callbacks alive
-        self.fmu.instantiate(loggingOn=True, callbacks=cb)
+        self.fmu.instantiate(loggingOn=logging, callbacks=cb)
         self.fmu.setupExperiment(startTime=0.0)
 
     def _log(self, env, instance, status, category, message):
@@ -183,52 +182,3 @@ def test_controller_holds_on_zero_inputs(built):
     res = simulate_fmu(str(built["WallMoController"]), stop_time=0.02, output_interval=H)
     for i in (1, 2, 3):
         assert (res[f"qd_ref{i}"] == 0.0).all()
-
-
-@pytest.mark.parametrize("name, value, text", [
-    ("alpha", 1.5, "alpha = 1.5 is outside the allowed range [-1, 1]"),
-    ("knob", -0.1, "knob = -0.1 is outside the allowed range [0, 1]"),
-    ("mode", 7, "mode = 7 is outside the allowed range [0, 3]"),
-    ("q2", float("nan"), "q2 = nan m is not a finite number"),
-])
-def test_controller_discards_a_bad_input_and_says_why(built, logged, name, value, text):
-    c = logged(built["WallMoController"])
-    c.init()
-    c.fmu.doStep(0.0, H)
-    c.set(name, value)
-    with pytest.raises(FMICallException) as e:
-        c.fmu.doStep(H, H)
-    assert e.value.status == 2                                  # fmi2Discard
-    assert any(status == 3 and text in msg for status, msg in c.messages), c.messages
-
-
-def test_plant_discards_a_non_finite_reference(built, logged):
-    p = logged(built["WallMoPlant"])
-    p.init()
-    p.set("qd_ref1", float("inf"))
-    with pytest.raises(FMICallException) as e:
-        p.fmu.doStep(0.0, H)
-    assert e.value.status == 2
-    assert any("qd_ref1 = inf rad/s is not a finite number" in m for _, m in p.messages)
-
-
-@pytest.mark.parametrize("model, start, text", [
-    ("WallMoPlant", {"payload": 200.0}, "payload = 200.0 kg is outside the allowed range [40, 130] kg"),
-    ("WallMoPlant", {"h_int": 0.0}, "h_int = 0.0 s must be a finite step > 0 s"),
-    ("WallMoPlant", {"q2_0": 0.5}, "q2_0 = 0.5 m is outside the allowed range [0.702, 1.202] m"),
-    ("WallMoController", {"strategy": max(STRATEGIES) + 1},
-     f"strategy = {max(STRATEGIES) + 1} is outside the allowed range [0, {max(STRATEGIES)}]"),
-    ("WallMoJoystick", {"scenario": 0}, "scenario = 0 needs profile_file"),
-])
-def test_bad_parameter_is_logged_and_every_step_discarded(built, logged, model, start, text):
-    # pythonfmu 0.7.0 turns an exception into fmi2Fatal and then double-frees in
-    # fmi2FreeInstance (host segfault), so the slaves never raise: init succeeds,
-    # the error is logged, and do_step returns fmi2Discard.
-    f = logged(built[model])
-    f.init(**start)
-    assert any(status == 3 and text in m for status, m in f.messages), f.messages
-    for _ in range(2):
-        with pytest.raises(FMICallException) as e:
-            f.fmu.doStep(0.0, H)
-        assert e.value.status == 2
-    assert any("initialisation failed: " + text in m for _, m in f.messages)

@@ -263,14 +263,16 @@ def test_embed_profile_refuses_a_bad_csv(built, tmp_path):
 
 
 def test_fmpy_ssp_run_with_a_bad_parameter_says_why(built, capfd):
-    """fmpy's SSP master instantiates without logging, so the slaves also write errors to stderr."""
+    """fmpy's SSP master instantiates without logging: the FMI front end still passes the error
+    (fmi2Error) to fmpy's logger, and the slaves also write it to stderr."""
     values = build_fmus.scenario_values("install")
     values["plant.payload"] = 200.0
-    with pytest.raises(Exception, match="discard"):
+    with pytest.raises(Exception, match=r"fmi2ExitInitializationMode failed with status 3 \(error\)"):
         simulate_ssp(str(built["ssp"]), stop_time=0.01, step_size=1e-3,
                      parameter_set=build_fmus.fmpy_parameter_set(values))
-    err = capfd.readouterr().err
+    out, err = capfd.readouterr()
     assert "WallMoPlant 'plant': error: payload = 200.0 kg is outside the allowed range [40, 130] kg" in err
+    assert "[ERROR] payload = 200.0 kg is outside the allowed range [40, 130] kg" in out
 
 
 def test_wallmo_check_fails_on_a_broken_variant_with_the_message(built, tmp_path):

@@ -1,0 +1,241 @@
+"""Joint-limit guard: the path parameter stops at the edge of the safe workspace.
+
+The paper lists Table 3's joint ranges but gives no mechanism that keeps the
+arm inside them.  This module gives one, as pure functions that the
+controller applies once per control period to its proposed path step:
+
+* The **safe workspace** is where every joint is at least :data:`MARGIN` from
+  its Table 3 limit and every drive holds the panel against gravity with at
+  most :data:`LOAD_MAX` of its torque limit, at either end of
+  :data:`~wallmo.params.PAYLOAD_RANGE` (the controller does not know the
+  payload; gravity is affine in it, so the ends are the worst cases).
+  Outside it the arm could not be stopped before an end stop, or would sag
+  into one.
+* For a primitive started at x_e0, the path segment [s_lo, s_hi] around
+  s = 0 that stays allowed is its **boundary** (:func:`path_interval`; a
+  pure function of the primitive and x_e0, cached).  "Allowed" means no
+  bound is worse than at s = 0, so a start pose that already violates a
+  bound (say, inside the margin) may move any way that does not make that
+  bound worse: motion back is always free.
+* :func:`guard_path` keeps s inside the segment and caps the path speed so
+  that the reference can stop at its end with a deceleration the drives can
+  give (:func:`brake_rates`: :data:`BRAKE_SHARE` of the torque each drive has
+  left after gravity, worst payload), and so that each *measured* joint can
+  still stop short of its limit: an arm running ahead of its reference
+  brakes too.  A limited step is led by the guard (``lead = 0``), so the
+  paper's leader is never asked for the stick's speed past the boundary.
+
+Mode 0 needs no guard of its own: it holds a pose latched from a measured,
+in-range state.  The operational-space correction only pulls the arm back
+towards its reference, which this guard keeps inside the workspace.
+
+Units: q (rad, m, rad); s in m (Move, Lift) or rad (Slide); s_dot per s.
+"""
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+from typing import Sequence
+
+from .dynamics import arm_model
+from .kinematics import inverse, solve_jacobian
+from .params import DEFAULT, JOINT_EFFORT_UNITS, JOINT_NAMES, PAYLOAD_RANGE, RobotParams
+
+#: Distance the reference keeps from Table 3's limits [rad, m, rad].  It covers
+#: the overshoot of the measured joints past their reference (tracking lag,
+#: coupling, braking at the torque limit); measured in tests/unit/test_invariants.py.
+MARGIN = (0.03, 0.02, 0.03)
+#: Largest gravity load of a drive in the safe workspace, as a share of its
+#: torque limit, at the worse end of PAYLOAD_RANGE.
+LOAD_MAX = 0.85
+#: Share of a drive's torque left after gravity that the guard budgets for
+#: braking (the rest covers the coupling between the joints and friction).
+BRAKE_SHARE = 0.5
+#: Search step along the path for the segment's ends [m or rad], and how far
+#: the search goes at most; crossings are then bisected to BOUNDARY_TOL.
+SEARCH_STEP = 0.005
+SEARCH_EXTENT = 4.0
+BOUNDARY_TOL = 1e-9
+
+
+@lru_cache(maxsize=16)
+def _payload_models(p: RobotParams):
+    """arm_model of ``p`` at both ends of the payload range."""
+    return tuple(arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+
+
+def gravity_load(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, float, float]:
+    """Each drive's gravity effort at q as a share of its limit, at the worse payload end."""
+    out = [0.0, 0.0, 0.0]
+    for model in _payload_models(p):
+        g = model.gravity(q[0], q[1], q[2])
+        for i in range(3):
+            out[i] = max(out[i], abs(g[i]) / p.tau_max[i])
+    return (out[0], out[1], out[2])
+
+
+def hold_problem(q: Sequence[float], p: RobotParams = DEFAULT) -> str | None:
+    """Why the drives cannot hold joints q at rest against gravity with payload p.m3, or None.
+
+    At rest a drive holds its joint with the gravity effort g_i(q); beyond its
+    limit the arm falls from the start (the plant's drives saturate at t = 0).
+    """
+    g = arm_model(p).gravity(q[0], q[1], q[2])
+    for i in range(3):
+        if abs(g[i]) > p.tau_max[i]:
+            return (f"start pose ({q[0]:.6g} rad, {q[1]:.6g} m, {q[2]:.6g} rad) cannot be held with a "
+                    f"{p.m3:g} kg payload: the {JOINT_NAMES[i]} drive needs {abs(g[i]):.4g} "
+                    f"{JOINT_EFFORT_UNITS[i]} against gravity, more than its limit of "
+                    f"{p.tau_max[i]:g} {JOINT_EFFORT_UNITS[i]}")
+    return None
+
+
+def violations(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, ...]:
+    """Signed excesses of the workspace bounds at joints q (each <= 0 inside).
+
+    Three lower-range terms and three upper-range terms [rad, m, rad], then
+    three gravity-load terms (share of the torque limit).
+    """
+    load = gravity_load(q, p)
+    return (tuple(p.q_min[i] + MARGIN[i] - q[i] for i in range(3))
+            + tuple(q[i] - p.q_max[i] + MARGIN[i] for i in range(3))
+            + tuple(load[i] - LOAD_MAX for i in range(3)))
+
+
+def inside(q: Sequence[float], p: RobotParams = DEFAULT) -> bool:
+    """Whether joints q are in the safe workspace."""
+    return all(v <= 0.0 for v in violations(q, p))
+
+
+def no_worse(v: Sequence[float], v_ref: Sequence[float], tol: float = 1e-12) -> bool:
+    """Whether bound excesses ``v`` are allowed against ``v_ref``: every bound holds,
+    or is violated no more than in ``v_ref``."""
+    return all(a <= max(0.0, b) + tol for a, b in zip(v, v_ref))
+
+
+def _joints(prim, s: float, xe0, p: RobotParams):
+    """Joints on the path at s, or None where the pose is unreachable."""
+    try:
+        return inverse(prim.pose(s, xe0, p), p, check_limits=False)
+    except ValueError:
+        return None
+
+
+@lru_cache(maxsize=256)
+def path_interval(prim, xe0: tuple, p: RobotParams = DEFAULT) -> tuple[float, float]:
+    """(s_lo, s_hi): the allowed segment of primitive ``prim`` from x_e0 around s = 0.
+
+    Searched outwards in steps of SEARCH_STEP (at most SEARCH_EXTENT), each end
+    bisected to BOUNDARY_TOL.  s = 0 itself is always allowed.
+    """
+    q0 = _joints(prim, 0.0, xe0, p)
+    if q0 is None:
+        return 0.0, 0.0
+    v0 = violations(q0, p)
+
+    def ok(s: float) -> bool:
+        q = _joints(prim, s, xe0, p)
+        return q is not None and no_worse(violations(q, p), v0)
+
+    ends = []
+    for direction in (-1.0, 1.0):
+        good, bad = 0.0, None
+        n = int(round(SEARCH_EXTENT / SEARCH_STEP))
+        for k in range(1, n + 1):
+            s = direction * k * SEARCH_STEP
+            if not ok(s):
+                bad = s
+                break
+            good = s
+        if bad is not None:
+            while abs(bad - good) > BOUNDARY_TOL:
+                mid = 0.5 * (good + bad)
+                good, bad = (mid, bad) if ok(mid) else (good, mid)
+        ends.append(good)
+    return ends[0], ends[1]
+
+
+def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT
+               ) -> tuple[float, tuple]:
+    """(deceleration of s the drives can give [per s^2], dq/ds) at s, moving at |s_dot| in ``direction``.
+
+    Along the path q(s): tau = M r s_dd + (M r' + V(q, r)) s_dot^2 + g, r = dq/ds
+    (friction, which helps braking, is left out).  Braking is s_dd = -direction a;
+    each drive may spend BRAKE_SHARE of the effort it has left after the
+    velocity and gravity terms, at either end of the payload range.
+    """
+    q = _joints(prim, s, xe0, p)
+    if q is None:
+        return 0.0, (0.0, 0.0, 0.0)
+    r = solve_jacobian(q, prim.tangent(s, xe0, p), p)
+    eps = 1e-6
+    qa, qb = _joints(prim, s - eps, xe0, p), _joints(prim, s + eps, xe0, p)
+    if qa is None or qb is None:
+        return 0.0, r
+    ra = solve_jacobian(qa, prim.tangent(s - eps, xe0, p), p)
+    rb = solve_jacobian(qb, prim.tangent(s + eps, xe0, p), p)
+    dr = tuple((rb[i] - ra[i]) / (2 * eps) for i in range(3))
+    sd2 = s_dot * s_dot
+    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    best = math.inf
+    for model in _payload_models(p):
+        m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
+        rows = ((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))
+        g = model.gravity(q[0], q[1], q[2])
+        vg = model.bias(q[0], q[1], q[2], s3, c3, r[0], r[1], r[2], False)   # V(q, r) + g
+        for i in range(3):
+            mr = sum(rows[i][j] * r[j] for j in range(3))
+            mdr = sum(rows[i][j] * dr[j] for j in range(3))
+            k = -direction * mr                     # effort per unit of braking
+            if abs(k) < 1e-12:
+                continue
+            e = (mdr + vg[i] - g[i]) * sd2 + g[i]   # effort at zero path acceleration
+            left = p.tau_max[i] - (e if k > 0 else -e)
+            best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
+    return best, r
+
+
+@lru_cache(maxsize=512)
+def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams) -> float:
+    return path_brake(prim, s_end, 0.0, xe0, direction, p)[0]
+
+
+def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a_s: float,
+                 p: RobotParams = DEFAULT) -> float:
+    """Largest |s_dot| at which each joint, from its *measured* position q, can still stop
+    MARGIN short of the limit it moves towards, braking at a_s along the path (rates = dq/ds)."""
+    cap = math.inf
+    for i in range(3):
+        v = direction * rates[i]
+        if abs(v) <= 1e-12:
+            continue
+        room = (p.q_max[i] - MARGIN[i] - q[i]) if v > 0 else (q[i] - p.q_min[i] - MARGIN[i])
+        cap = min(cap, math.sqrt(2.0 * a_s * max(room, 0.0) / abs(v)))
+    return cap
+
+
+def guard_path(prim, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
+               q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[int, float, float]:
+    """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
+
+    ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
+    ``q`` the measured joints.  Returns the step unchanged when it is safe;
+    otherwise s_dot is capped (see the module docstring), s stays in
+    path_interval, and lead is 0.
+    """
+    ds = s - s_prev
+    if ds == 0.0 and s_dot == 0.0:
+        return lead, s, s_dot
+    direction = 1.0 if (ds if ds != 0.0 else s_dot) > 0 else -1.0
+    xe0 = tuple(float(v) for v in xe0)
+    s_lo, s_hi = path_interval(prim, xe0, p)
+    s_end = s_hi if direction > 0 else s_lo
+    room = max(0.0, direction * (s_end - s_prev))
+    a_here, rates = path_brake(prim, s_prev, s_dot, xe0, direction, p)
+    a = min(a_here, _end_brake(prim, s_end, xe0, direction, p))
+    cap = min(math.sqrt(2.0 * a * room), measured_cap(q, rates, direction, a, p))
+    if abs(s_dot) <= cap and s_lo <= s <= s_hi and abs(ds) <= cap * h * (1 + 1e-12):
+        return lead, s, s_dot
+    sd = direction * min(abs(s_dot), cap)
+    s_new = min(max(s_prev + sd * h, s_lo), s_hi)
+    return 0, s_new, (s_new - s_prev) / h
