@@ -93,3 +93,12 @@ def test_cli_run_with_master_libcosim(built, tmp_path):
     fm = run_fmpy(built["ssp"], "lift", "nominal")
     assert max_diff(data, fm.data, POSE) <= 1e-6
     assert json.loads((tmp_path / "summary.json").read_text())["nominal"]["max_path_error_mm"] > 10
+
+
+def test_an_fmu_error_under_libcosim_is_one_line(built, tmp_path):
+    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", "lift", "--master", "libcosim", "--payload",
+                        "200", "--ssp", str(built["ssp"]), "--out", str(tmp_path)], capture_output=True, text=True,
+                       timeout=300)
+    assert p.returncode == 1 and "Traceback" not in p.stderr
+    assert len(p.stderr.strip().splitlines()) == 1, p.stderr
+    assert p.stderr.startswith("wallmo: error: ") and "payload = 200.0 kg is outside the allowed range" in p.stderr

@@ -78,7 +78,7 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
     step_ns = int(round(sc.step * NS_PER_S))
     if abs(step_ns - sc.step * NS_PER_S) > 1e-3 or step_ns < 1:
         raise RunError(f"step {sc.step} s is not a whole number of nanoseconds (libcosim's time unit)")
-    log_output_level(CosimLogLevel.ERROR)
+    log_output_level(CosimLogLevel.FATAL)      # FMU errors come back in the RunError, on one line
     messages = io.StringIO()
     with tempfile.TemporaryDirectory(prefix="wallmo_libcosim_") as tmp:
         run_ssp = ssp
@@ -92,15 +92,19 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
             try:
                 ex = CosimExecution.from_ssp_file(str(run_ssp), step_size=step_ns)
             except AssertionError:
-                raise RunError(f"libcosim cannot load {ssp}: {get_last_error_message()}") from None
+                raise RunError(f"libcosim cannot load {ssp}: {_one_line(get_last_error_message())}") from None
             data = _simulate(ex, CosimObserver.create_last_value(), n, sc.step)
             if data is None:
                 detail = messages.getvalue().strip().splitlines()
                 raise RunError(f"{detail[-1] if detail else 'a step failed'} "
-                               f"(libcosim: {get_last_error_message()})")
+                               f"(libcosim: {_one_line(get_last_error_message())})")
             del ex
     return Run(scenario, strategy_name(strategy), "libcosim", sc.step, sc.stop_time, dict(params), data,
                summary(data, sc.targets), messages.getvalue())
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
 
 
 def _simulate(ex, observer, n: int, step: float) -> np.ndarray | None:
