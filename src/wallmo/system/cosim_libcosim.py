@@ -12,6 +12,9 @@ libcosim facts this module relies on (libcosimpy 0.0.6, measured):
 * it starts every input at the connected output's initialised value (fmpy: 0.0); the
   controller ignores its first step's inputs, so the results agree;
 * time is an integer number of nanoseconds, so the step must be a whole number of ns;
+* an FMU that fails its initialisation (fmi2Error) makes libcosim abort the whole process
+  (a ``cosim::error`` escapes a worker thread): each FMU is therefore initialised once under
+  fmpy with the run's values first, and a failure is a RunError with the FMU's message;
 * after step k its last-value observer holds the values at (k + 1) h: row k of the result
   is at t = (k + 1) h, as in fmpy's aligned result.
 """
@@ -21,6 +24,7 @@ import contextlib
 import io
 import os
 import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -31,7 +35,7 @@ from ..analysis import summary
 from ..controller import strategy_name
 from ..simulation import DTYPE
 from .run import SOURCES, Run, RunError, needs_embedded_profile, prepare_run
-from .ssp import bound_values, embed_profile_in_ssp, fmu_variables, rebind_ssp
+from .ssp import COMPONENTS, bound_values, embed_profile_in_ssp, fmu_variables, rebind_ssp
 
 NS_PER_S = 1_000_000_000
 
@@ -89,6 +93,7 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
         if not applies_unchanged(run_ssp, values):
             run_ssp = rebind_ssp(run_ssp, values, Path(tmp) / "run.ssp")
         with contextlib.redirect_stderr(messages):
+            _initialise_each(run_ssp, values, Path(tmp), messages)
             try:
                 ex = CosimExecution.from_ssp_file(str(run_ssp), step_size=step_ns)
             except AssertionError:
@@ -101,6 +106,54 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
             del ex
     return Run(scenario, strategy_name(strategy), "libcosim", sc.step, sc.stop_time, dict(params), data,
                summary(data, sc.targets), messages.getvalue())
+
+
+def _initialise_each(ssp: Path, values: dict[str, Any], tmp: Path, messages: io.StringIO) -> None:
+    """Initialise every FMU of ``ssp`` once under fmpy with its share of ``values``; RunError
+    with the FMU's message if one fails (libcosim would abort the process instead)."""
+    import fmpy.fmi2 as fmi2
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+
+    logged: list[str] = []
+    callbacks = fmi2.fmi2CallbackFunctions()        # the FMUs' log goes to ``logged``, not stdout
+    callbacks.logger = fmi2.fmi2CallbackLoggerTYPE(
+        lambda env, name, status, category, message: logged.append(message.decode(errors="replace")))
+    callbacks.allocateMemory = fmi2.fmi2CallbackAllocateMemoryTYPE(fmi2.calloc)
+    callbacks.freeMemory = fmi2.fmi2CallbackFreeMemoryTYPE(fmi2.free)
+    fmus = fmu_variables(ssp)
+    with zipfile.ZipFile(ssp) as zf:
+        sources = {c: COMPONENTS[c] for c in fmus}
+        for comp, model in sources.items():
+            path = tmp / f"init_{model}.fmu"
+            path.write_bytes(zf.read(f"resources/{model}.fmu"))
+            md_vars = fmus[comp]
+            fmu = fmi2.FMU2Slave(guid=_guid(zf.read(f"resources/{model}.fmu")), modelIdentifier=model,
+                            unzipDirectory=extract(str(path), str(tmp / f"init_{model}")), instanceName=comp)
+            fmu.instantiate(callbacks=callbacks)
+            try:
+                fmu.setupExperiment(startTime=0.0)
+                for key, value in values.items():
+                    c, _, var = key.partition(".")
+                    if c == comp:
+                        v = md_vars[var]
+                        setter = {"Real": fmu.setReal, "Integer": fmu.setInteger, "Boolean": fmu.setBoolean,
+                                  "String": fmu.setString}[v.type]
+                        setter([v.valueReference], [value.encode() if v.type == "String" else value])
+                fmu.enterInitializationMode()
+                fmu.exitInitializationMode()
+                fmu.terminate()
+            except FMICallException as e:
+                detail = messages.getvalue().strip().splitlines() or logged
+                raise RunError(f"{detail[-1] if detail else f'{comp} cannot be initialised'} ({e})") from None
+            finally:
+                fmu.freeInstance()
+
+
+def _guid(fmu: bytes) -> str:
+    from fmpy import read_model_description
+
+    return read_model_description(io.BytesIO(fmu), validate=False).guid
 
 
 def _one_line(text: str) -> str:
