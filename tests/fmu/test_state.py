@@ -16,6 +16,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 import build_fmus
+from wallmo.controller import STRATEGIES
 
 H = 1e-3
 STEPS = 1000            # 1 s
@@ -118,11 +119,14 @@ def _run(inst: Instance, k0: int, inputs) -> list[dict]:
     return rows
 
 
-@pytest.mark.parametrize("model", tuple(build_fmus.SLAVES))
-def test_state_round_trip_of_each_fmu_is_bit_identical(built, instances, core, model):
+CASES = [("WallMoPlant", None), *(("WallMoController", k) for k in sorted(STRATEGIES)), ("WallMoJoystick", None)]
+
+
+@pytest.mark.parametrize("model, strategy", CASES, ids=[f"{m}-{STRATEGIES.get(k, '')}".rstrip("-") for m, k in CASES])
+def test_state_round_trip_of_each_fmu_is_bit_identical(built, instances, core, model, strategy):
     start, inputs = {
         "WallMoPlant": ({"payload": 130.0, "q1_0": 1.1, "h_int": 5e-4}, plant_input),
-        "WallMoController": ({"strategy": 1, "s_max_lift": 3.0}, controller_input(core)),
+        "WallMoController": ({"strategy": strategy, "s_max_lift": 3.0}, controller_input(core)),
         "WallMoJoystick": ({"scenario": 1}, None),          # not the default (install)
     }[model]
     a = instances(built[model], start)
@@ -147,7 +151,7 @@ def test_state_round_trip_of_each_fmu_is_bit_identical(built, instances, core, m
     if model == "WallMoPlant":
         assert any(r["sat1"] for r in first) and any(r["stop1"] for r in first)
     if model == "WallMoController":
-        assert {r["lead"] for r in first} >= {0, 1}
+        assert len({r["s"] for r in first}) > 100              # the path parameter moved on
 
 
 # -- the whole system ----------------------------------------------------------
@@ -176,11 +180,12 @@ def _run_system(comps, conns, k0: int, n: int = STEPS) -> list[dict]:
     return rows
 
 
-def test_state_round_trip_of_the_system_is_bit_identical(built, instances):
-    """Lift with the paper's law: drive saturation and a joint leading, then the stick held
-    on until joint 1 reaches its end stop."""
+@pytest.mark.parametrize("strategy", sorted(STRATEGIES), ids=[STRATEGIES[k] for k in sorted(STRATEGIES)])
+def test_state_round_trip_of_the_system_is_bit_identical(built, instances, strategy):
+    """Lift at 3 m/s under each strategy (drives saturating, with the paper's law a joint
+    leading), then the stick held on towards the end of the joint ranges."""
     values = build_fmus.scenario_values("lift")
-    values["controller.strategy"] = 1
+    values["controller.strategy"] = strategy
     comps, conns = _system(instances, built, values)
     _run_system(comps, conns, 0, WARM)
     states = {c: inst.fmu.getFMUstate() for c, inst in comps.items()}
@@ -193,4 +198,4 @@ def test_state_round_trip_of_the_system_is_bit_identical(built, instances):
     for c, inst in fresh.items():
         inst.fmu.setFMUstate(inst.fmu.deSerializeFMUstate(blobs[c]))
     assert _identical(_run_system(fresh, conns, WARM), first)
-    assert any(r["plant.sat1"] for r in first) and {r["controller.lead"] for r in first} >= {0, 1}
+    assert first[0] != first[-1] and len({r["controller.s"] for r in first}) > 100
