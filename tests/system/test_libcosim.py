@@ -87,7 +87,8 @@ def test_cli_run_with_master_libcosim(built, tmp_path):
     assert "libcosim master" in p.stdout
     data = read_csv(tmp_path / "results.csv")
     units = (tmp_path / "results.units.csv").read_text().splitlines()
-    assert units[0] == "column,unit" and len(units) == 1 + len(data.dtype.names)
+    header = (tmp_path / "results.csv").read_text().splitlines()[0].replace('"', "").split(",")
+    assert units[0] == "column,unit" and [u.split(",")[0] for u in units[1:]] == header
     assert {"time,s", "q2,m", "tau1,N.m", "s,m|rad", "sat1,1"} <= set(units)
     assert f"wrote {tmp_path / 'results.units.csv'}" in p.stdout
     fm = run_fmpy(built["ssp"], "lift", "nominal")
