@@ -172,6 +172,9 @@ def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] |
             os.unlink(tmp)
         raise
     units = UNITS if units is None else units
+    missing = [n for n in data.dtype.names if n not in units]
+    if missing:
+        raise ValueError(f"{path}: no unit known for the column(s) {', '.join(missing)}")
     units_path(path).write_text("column,unit\n" + "".join(f"{n},{units[n]}\n" for n in data.dtype.names))
     return path
 
