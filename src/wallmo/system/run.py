@@ -159,6 +159,10 @@ def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] |
     from fmpy.util import write_csv as fmpy_write_csv
 
     path = Path(path)
+    units = UNITS if units is None else units
+    missing = [n for n in data.dtype.names if n not in units]
+    if missing:
+        raise ValueError(f"{path}: no unit known for the column(s) {', '.join(missing)}")
     path.parent.mkdir(parents=True, exist_ok=True)
     out = data.astype([(n, np.int8 if data.dtype[n].kind == "b" else data.dtype[n])
                        for n in data.dtype.names])
@@ -171,10 +175,6 @@ def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] |
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-    units = UNITS if units is None else units
-    missing = [n for n in data.dtype.names if n not in units]
-    if missing:
-        raise ValueError(f"{path}: no unit known for the column(s) {', '.join(missing)}")
     units_path(path).write_text("column,unit\n" + "".join(f"{n},{units[n]}\n" for n in data.dtype.names))
     return path
 
