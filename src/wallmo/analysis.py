@@ -58,8 +58,32 @@ def path_error(r: np.ndarray, p: RobotParams = DEFAULT) -> tuple[np.ndarray, np.
 
 
 def leader_switches(r: np.ndarray) -> int:
-    """Number of changes of the leading joint (eq. 6's i*)."""
+    """Number of changes of the leading joint (eq. 6's i*; robust: the limiting joint)."""
     return int(np.count_nonzero(np.diff(np.asarray(r["lead"]))))
+
+
+def max_switches_per_s(r: np.ndarray, window: float = 1.0) -> int:
+    """Largest number of leader changes within any ``window`` [s] of the run."""
+    t = np.asarray(r["time"], float)
+    at = t[1:][np.diff(np.asarray(r["lead"])) != 0]
+    if not len(at):
+        return 0
+    return int(max(np.searchsorted(at, a + window - 1e-12, side="right") - k for k, a in enumerate(at)))
+
+
+#: Units of the columns :func:`with_path_error` adds.
+PATH_ERROR_UNITS = {"path_error_mm": "mm", "angle_error_mrad": "mrad"}
+
+
+def with_path_error(r: np.ndarray, p: RobotParams = DEFAULT) -> np.ndarray:
+    """A copy of a result with the path error columns of :data:`PATH_ERROR_UNITS` (NaN: no reference)."""
+    pos, ang = path_error(r, p)
+    out = np.zeros(len(r), r.dtype.descr + [(n, np.float64) for n in PATH_ERROR_UNITS])
+    for f in r.dtype.names:
+        out[f] = r[f]
+    out["path_error_mm"] = pos * 1e3
+    out["angle_error_mrad"] = ang * 1e3
+    return out
 
 
 def time_to_reach(r: np.ndarray, field: str, delta: float) -> float:
@@ -82,6 +106,7 @@ def summary(r: np.ndarray, targets: dict[str, float] | None = None,
         "max_path_error_mm": float(np.nanmax(pos)) * 1e3 if np.any(np.isfinite(pos)) else 0.0,
         "max_angle_error_mrad": float(np.nanmax(ang)) * 1e3 if np.any(np.isfinite(ang)) else 0.0,
         "leader_switches": leader_switches(r),
+        "max_switches_per_s": max_switches_per_s(r),
         "moving_time_s": float(np.count_nonzero(np.abs(r["s_dot"]) > 0) * h),
     }
     for i in (1, 2, 3):

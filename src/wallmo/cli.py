@@ -1,9 +1,10 @@
 """The ``wallmo`` command: build, check, run, compare and plot WallMo scenarios.
 
-    wallmo run [SCENARIO] [--strategy nominal|paper] [--master fmpy|libcosim] [--step H] [--stop-time T]
+    wallmo run [SCENARIO] [--strategy nominal|paper|robust] [--master fmpy|libcosim] [--step H] [--stop-time T]
                [--out DIR]
     wallmo compare SCENARIO [--step H] [--out DIR]
     wallmo sweep [--scenario ...] [--strategy ...] [--payload KG ...] [--step H ...] [--sample N]
+    wallmo study [--out DIR]
     wallmo check FILE.ssp
     wallmo build [--force]
     wallmo scenarios
@@ -37,6 +38,7 @@ SUMMARY_ROWS = [
     ("end_stop_2_s", "time at an end stop, joint 2 [s]"),
     ("end_stop_3_s", "time at an end stop, joint 3 [s]"),
     ("leader_switches", "leader switches"),
+    ("max_switches_per_s", "leader switches in any 1 s"),
     ("nan_values", "NaN values"),
     ("target_miss_mm", "install: panel top from its rail target [mm]"),
     ("final_theta_mrad", "install: final panel angle [mrad]"),
@@ -120,18 +122,23 @@ def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
 
 
 def _write_outputs(runs, out: Path, scenario: str) -> list[Path]:
-    from .system.plots import plot_joints, plot_tracking
+    from .analysis import PATH_ERROR_UNITS, with_path_error
+    from .simulation import UNITS
+    from .system.plots import plot_compare, plot_joints, plot_tracking
     from .system.run import units_path, write_csv
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for name, run in runs.items():
         csv = out / ("results.csv" if len(runs) == 1 else f"results_{name}.csv")
-        written += [write_csv(run.data, csv), units_path(csv)]
+        written += [write_csv(with_path_error(run.data), csv, {**UNITS, **PATH_ERROR_UNITS}),
+                    units_path(csv)]
     data = {name: run.data for name, run in runs.items()}
     label = f"{scenario} ({', '.join(runs)})"
     written.append(Path(plot_tracking(data, str(out / "tracking.png"), f"{label}: y against y_ref")))
     written.append(Path(plot_joints(data, str(out / "joints.png"), f"{label}: joints at their limits")))
+    if len(runs) > 1:
+        written.append(Path(plot_compare(data, str(out / "compare.png"), f"{scenario}: strategies side by side")))
     summary_path = out / "summary.json"
     summary_path.write_text(json.dumps({n: r.summary for n, r in runs.items()}, indent=1,
                                        sort_keys=True, default=str) + "\n")
@@ -192,6 +199,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"  case {r['index']} ({r['scenario']}, {r['strategy']}, {r['payload']:g} kg, "
               f"{r['step']:g} s): {r['error']}")
     for p in written:
+        print(f"wrote {p}")
+    return 0
+
+
+def cmd_study(args: argparse.Namespace) -> int:
+    from .system.study import run_all
+
+    for p in run_all(_ssp_path(args), Path(args.out), progress=print if args.verbose else None):
         print(f"wrote {p}")
     return 0
 
@@ -282,6 +297,13 @@ def parser() -> argparse.ArgumentParser:
     swp.add_argument("--ssp", help="run this SSP file instead of building build/WallMo.ssp")
     swp.add_argument("--out", default="out", help="output folder (default: out/)")
     swp.set_defaults(func=cmd_sweep)
+
+    sty = sub.add_parser("study", help="the saturation study: every case x strategy on the SSP, "
+                         "the time-optimal comparison; writes docs/results.md and its figures")
+    sty.add_argument("--out", default="docs", help="output folder (default: docs/)")
+    sty.add_argument("--ssp", help="run this SSP file instead of building build/WallMo.ssp")
+    sty.add_argument("--verbose", action="store_true", help="print each run as it finishes")
+    sty.set_defaults(func=cmd_study)
 
     chk = sub.add_parser("check", help="check an SSP before running it")
     chk.add_argument("ssp_file")

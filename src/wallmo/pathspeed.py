@@ -58,7 +58,7 @@ class RobustTuning:
     q_b: float = 0.01           #: random walk of b_i per step, relative to tau_max
     r: float = 0.003            #: effort measurement noise, relative to tau_max
     k_normal: float = 25.0      #: gain on the pose error across the path after a saturation [1/s]
-    dwell: int = 5              #: steps a new limiting joint must persist before ``lead`` shows it
+    dwell: int = 10             #: steps a new limiting joint must persist before ``lead`` shows it
     tie: float = 0.05           #: ``lead`` keeps its joint while that joint's bound is this close (relative)
 
 
@@ -236,7 +236,7 @@ class RobustPathSpeed:
         prev = self.sdd[0]
         if limit and abs(sdd) > abs(prev) and sdd * prev > 0:
             sdd = prev + t.eta * (sdd - prev)
-        if (limit or self.limit) and lo <= hi and math.isfinite(lo) and math.isfinite(hi):
+        if lo <= hi and math.isfinite(lo) and math.isfinite(hi):
             j = t.kappa * (hi - lo)
             sdd = min(max(sdd, prev - j), prev + j)
         cap = max(t.seed, t.growth * abs(prev))

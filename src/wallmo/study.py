@@ -70,6 +70,10 @@ class Case:
 
     def scenario(self, bound: float | None = None, **params) -> Scenario:
         """The scenario; a timed case needs its time-optimal ``bound`` [s] for its length."""
+        return get(self.primitive, **self.params(bound, **params))
+
+    def params(self, bound: float | None = None, **params) -> dict:
+        """Parameters of :func:`wallmo.scenarios.get` for this case (``params`` override them)."""
         ramp, hold = STROKE[(self.primitive, self.direction)]
         if self.timed:
             if bound is None:
@@ -81,7 +85,7 @@ class Case:
                     s_max=self.s_max, ramp=ramp, hold=hold, alpha=float(self.direction),
                     stop_time=stop)
         args.update(params)
-        return get(self.primitive, **args)
+        return args
 
 
 def cases(payloads=PAYLOADS) -> list[Case]:

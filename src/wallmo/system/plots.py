@@ -76,6 +76,50 @@ def plot_joints(runs: Mapping[str, np.ndarray], path: str, title: str = "", p=DE
     return _save(fig, path)
 
 
+def plot_compare(runs: Mapping[str, np.ndarray], path: str, title: str = "", p=DEFAULT) -> str:
+    """Figs. 9 and 11 side by side: one column per strategy.
+
+    Rows: y against y_ref; the path error (position [mm], angle [mrad]); the
+    path speed s_dot; the efforts of the joints that saturate in any run, as
+    a fraction of their limits (the limits at +-1, dashed).
+    """
+    joints = saturating_joints(runs) or [1, 2, 3]
+    n = len(runs)
+    fig, axes = plt.subplots(4, n, figsize=(4.2 * n, 9), sharex=True, squeeze=False)
+    for col, (name, r) in enumerate(runs.items()):
+        t = r["time"]
+        ok = valid_rows(r)
+        ax = axes[:, col]
+        ax[0].plot(t, np.where(ok, r["y_ref"], np.nan), "k--", lw=1, label="y_ref")
+        ax[0].plot(t, r["y"], color=_color(name, col), lw=1.5, label="y")
+        pos, ang = path_error(r, p)
+        ax[1].plot(t, pos * 1e3, color=_color(name, col), label="position [mm]")
+        if np.nanmax(ang, initial=0.0) > 0:
+            ax[1].plot(t, ang * 1e3, ":", color=_color(name, col), label="angle [mrad]")
+        ax[1].axhline(1.5, color="k", ls="--", lw=0.8, label="1.5 mm")
+        own = float(np.nanmax(pos, initial=0.0)) * 1e3
+        ax[1].set_ylim(0, max(2.0, 1.05 * own))
+        ax[1].set_title(f"max {own:.3g} mm", fontsize=8)
+        ax[2].plot(t, r["s_dot"], color=_color(name, col))
+        for k, i in enumerate(joints):
+            ax[3].plot(t, r[f"tau{i}"] / p.tau_max[i - 1], color=f"C{k}", lw=1,
+                       label=f"tau{i} / {p.tau_max[i - 1]:g} {JOINT_EFFORT_UNITS[i - 1]}")
+        for lim in (-1.0, 1.0):
+            ax[3].axhline(lim, color="r", ls="--", lw=0.8)
+        ax[0].set_title(name)
+        ax[3].set_xlabel("time [s]")
+        for a in ax:
+            a.grid(True, alpha=0.3)
+            if a.get_legend_handles_labels()[0]:
+                a.legend(fontsize=7, loc="best")
+    axes[0, 0].set_ylabel("y [m]")
+    axes[1, 0].set_ylabel("path error")
+    axes[2, 0].set_ylabel("s_dot [m/s | rad/s]")
+    axes[3, 0].set_ylabel("effort / limit")
+    fig.suptitle(title or "strategies side by side (paper Figs. 9 and 11)")
+    return _save(fig, path)
+
+
 def _save(fig, path: str) -> str:
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.tight_layout()
