@@ -36,8 +36,11 @@ def test_small_sweep_on_a_local_cluster(built, tmp_path):
     client = sweep.local_client(2)
     try:
         rows = sweep.run_sweep(cases, built["ssp"], client, progress=False)
+        # a second sweep on the same client (its SSP upload must not release the first's)
+        again = sweep.run_sweep(cases[:1], built["ssp"], client, progress=False)
     finally:
         sweep.close_client(client)
+    assert again[0]["status"] == "ok" and again[0]["max_path_error_mm"] == rows[0]["max_path_error_mm"]
     assert [r["index"] for r in rows] == [c.index for c in cases]
     bad = rows[-1]
     assert bad["status"] == "failed" and "h_int" in bad["error"] and "0.005" in bad["error"]
@@ -49,8 +52,9 @@ def test_small_sweep_on_a_local_cluster(built, tmp_path):
         assert row["max_path_error_mm"] == pytest.approx(ref["max_path_error_mm"], rel=1e-6)
         assert row["lift_time_0.3m_s"] > 0 and row["wall_s"] > 0
     by = {(r["strategy"], r["payload"]): r for r in rows[:-1]}
-    # the payload matters: at 130 kg nominal leaves the path, the paper's law holds it
-    assert by[("nominal", 130.0)]["max_path_error_mm"] > 10 * by[("paper", 130.0)]["max_path_error_mm"]
+    # the payload reaches the plant: at 130 kg the nominal Lift saturates and leaves the path, at 40 kg not
+    assert by[("nominal", 130.0)]["time_at_limit_1_s"] > 0 == by[("nominal", 40.0)]["time_at_limit_1_s"]
+    assert by[("nominal", 130.0)]["max_path_error_mm"] > 10 * by[("nominal", 40.0)]["max_path_error_mm"]
     written = sweep.write_table(rows, tmp_path / "sweep.csv")
     back = sweep.read_table(written[0])
     assert [r["status"] for r in back] == [r["status"] for r in rows]

@@ -212,7 +212,8 @@ def run_sweep(cases: Sequence[Case], ssp: str | os.PathLike, client, progress: b
     from dask.distributed import wait
 
     data = Path(ssp).read_bytes()
-    shared = client.scatter(data, broadcast=True)
+    # hash=False: a key of its own, so an earlier sweep's release of the same bytes cannot take it
+    shared = client.scatter(data, broadcast=True, hash=False)
     futures = client.map(run_case, list(cases), ssp=shared, pure=False)
     if progress:
         progress_bar(futures, interval=_BAR_INTERVAL)
@@ -220,15 +221,28 @@ def run_sweep(cases: Sequence[Case], ssp: str | os.PathLike, client, progress: b
         # the scheduler's side of the bar notices its closed connection at its next tick; a
         # cluster closed before that logs the cancelled feed as an error
         time.sleep(2.5 * _BAR_INTERVAL)
-    wait(futures)
+    try:
+        wait(futures)
+    except Exception:       # e.g. futures the cluster cancelled: each is looked at below
+        pass
     rows = []
     for case, future in zip(cases, futures):
         if future.status == "finished":
             rows.append(future.result())
         else:
             rows.append({**asdict(case), "status": "failed", "wall_s": math.nan, "worker": "",
-                         "error": _one_line(future.exception())})
+                         "error": _task_error(future)})
     return rows
+
+
+def _task_error(future) -> str:
+    """One line on why a task did not finish."""
+    if future.status == "cancelled":
+        return "cancelled by the cluster"
+    try:
+        return _one_line(future.exception())
+    except Exception as e:
+        return _one_line(e)
 
 
 def columns(rows: Iterable[dict[str, Any]]) -> list[str]:
