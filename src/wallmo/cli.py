@@ -147,20 +147,24 @@ def _write_outputs(runs, out: Path, scenario: str) -> list[Path]:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from .system.run import publish_outputs
+
     runs = _run_all(args, [args.strategy])
     print(f"{args.scenario}, strategy {args.strategy}, step {runs[args.strategy].step:g} s, "
           f"{runs[args.strategy].master} master")
     print(format_summary({n: r.summary for n, r in runs.items()}))
-    for p in _write_outputs(runs, Path(args.out), args.scenario):
+    for p in publish_outputs(Path(args.out), lambda folder: _write_outputs(runs, folder, args.scenario)):
         print(f"wrote {p}")
     return 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from .system.run import publish_outputs
+
     runs = _run_all(args, list(STRATEGIES.values()))
     print(f"{args.scenario}: {', '.join(runs)}, step {next(iter(runs.values())).step:g} s, fmpy master")
     print(format_summary({n: r.summary for n, r in runs.items()}))
-    for p in _write_outputs(runs, Path(args.out), args.scenario):
+    for p in publish_outputs(Path(args.out), lambda folder: _write_outputs(runs, folder, args.scenario)):
         print(f"wrote {p}")
     return 0
 
@@ -212,6 +216,9 @@ def cmd_study(args: argparse.Namespace) -> int:
 
 
 def cmd_check(args: argparse.Namespace) -> int:
+    import zipfile
+
+    from .system.run import unreadable_ssp
     from .system.ssp import check_ssp
 
     path = Path(args.ssp_file)
@@ -219,8 +226,8 @@ def cmd_check(args: argparse.Namespace) -> int:
         raise CliError(f"{path}: no such file")
     try:
         problems = check_ssp(path)
-    except (OSError, ValueError, KeyError) as e:
-        raise CliError(f"{path}: cannot read the SSP: {e}") from None
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        raise CliError(unreadable_ssp(path, e)) from None
     for p in problems:
         print(f"{path}: {p}")
     print(f"{path}: {len(problems)} problem(s)")
@@ -324,6 +331,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     args = parser().parse_args(argv)
     try:
+        if getattr(args, "out", None):          # fail before a run, not after it
+            from .system.run import output_folder_problem
+            problem = output_folder_problem(args.out)
+            if problem:
+                raise CliError(problem)
         return args.func(args)
     except (CliError, RunError, ProjectError, ValueError, OSError) as e:
         print(f"wallmo: error: {e}", file=sys.stderr)

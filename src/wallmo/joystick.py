@@ -65,7 +65,7 @@ class Profile:
         """Load a CSV profile; ProfileError names the file and line of any problem."""
         path = os.fspath(path)
         try:
-            with open(path, newline="", encoding="utf-8") as f:
+            with open(path, newline="", encoding="utf-8-sig") as f:   # -sig: a spreadsheet's BOM
                 text = f.read()
         except OSError as e:
             raise ProfileError(f"{path}: cannot read joystick profile: {e.strerror}") from None

@@ -17,7 +17,11 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import shutil
+import signal
 import tempfile
+import threading
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -83,6 +87,26 @@ def needs_embedded_profile(scenario: str, params: dict[str, Any]) -> bool:
     return scenario not in scenarios.SCENARIO_IDS.values() or bool(params)
 
 
+def unreadable_ssp(ssp: str | os.PathLike, error: Exception) -> str:
+    """One line for an SSP that cannot be read: which archive is broken, and how."""
+    try:
+        with zipfile.ZipFile(ssp) as z:
+            bad = z.testzip()
+            if bad:
+                return f"{ssp}: the archive is corrupt ({bad} fails its CRC check)"
+            for name in z.namelist():
+                if name.endswith(".fmu"):
+                    try:
+                        zipfile.ZipFile(io.BytesIO(z.read(name))).close()
+                    except zipfile.BadZipFile as e:
+                        return f"{ssp}: {name} is not a valid FMU (not a zip archive: {e})"
+    except zipfile.BadZipFile as e:
+        return f"{ssp}: not a zip archive, so not an SSP (corrupt or truncated?): {e}"
+    except OSError as e:
+        return f"{ssp}: cannot read: {e.strerror or e}"
+    return f"{ssp}: cannot read the SSP: {type(error).__name__}: {error}"
+
+
 def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step: float | None,
                 stop_time: float | None, check: bool, params: dict[str, Any]):
     """(ssp path, Scenario, typed parameter values, number of steps) of a run, the SSP checked
@@ -91,9 +115,13 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
     if not ssp.is_file():
         raise RunError(f"{ssp}: no such SSP file")
     if check:
-        problems = check_ssp(ssp)
+        try:
+            problems = check_ssp(ssp)
+        except (zipfile.BadZipFile, OSError, KeyError, ValueError) as e:
+            raise RunError(unreadable_ssp(ssp, e)) from None
         if problems:
-            raise RunError(f"{ssp} is inconsistent: " + "; ".join(problems))
+            more = f" (and {len(problems) - 1} more: see `wallmo check {ssp}`)" if len(problems) > 1 else ""
+            raise RunError(f"{ssp} is inconsistent: {problems[0]}{more}")
     if step is not None:
         params["step"] = step
     if stop_time is not None:
@@ -107,6 +135,62 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
     if n < 1:
         raise RunError(f"stop time {sc.stop_time} s is shorter than one step of {sc.step} s")
     return ssp, sc, values, n
+
+
+def fmu_error(e: Exception, stderr: str, stdout: str = "") -> str:
+    """One line for a failed FMI call: the last error a slave wrote to stderr (it names the
+    model and instance), else the last message fmpy's logger printed, with the failed call."""
+    lines = stderr.strip().splitlines() or [line for line in stdout.strip().splitlines()
+                                            if line.startswith(("[ERROR]", "[FATAL]"))]
+    return f"{lines[-1]} ({e})" if lines else str(e)
+
+
+#: Modules whose code runs inside an FMI call of a wallmo FMU: pythonfmu's, the slaves'
+#: (wallmo_plant, ...), their helpers and the bundled core (_wallmo_...).
+_FMU_MODULES = ("pythonfmu", "wallmo_", "_wallmo_")
+#: Retry period of an interrupt that arrived during an FMI call [s].
+_INTERRUPT_RETRY = 0.005
+
+
+def _inside_fmu(frame) -> bool:
+    """Whether ``frame`` or a caller runs FMU code, or fmpy's logger callback (called from C)."""
+    while frame is not None:
+        name = frame.f_globals.get("__name__", "")
+        if name.startswith(_FMU_MODULES) or (name.startswith("fmpy") and
+                                            frame.f_code.co_name == "printLogMessage"):
+            return True
+        frame = frame.f_back
+    return False
+
+
+@contextlib.contextmanager
+def interrupts_outside_fmus():
+    """Ctrl-C (SIGINT) raises KeyboardInterrupt only outside the FMUs' code.
+
+    The slaves run in this interpreter: a KeyboardInterrupt raised inside one
+    would make pythonfmu return fmi2Fatal and later free the slave twice (a
+    crash), and one raised in fmpy's logger callback would be swallowed.  So
+    while FMU code is on the stack the interrupt waits, retried every 5 ms by a
+    SIGALRM timer, until it lands in fmpy's own loop.  Main thread only; other
+    threads keep the handlers they have.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        if _inside_fmu(frame):
+            signal.setitimer(signal.ITIMER_REAL, _INTERRUPT_RETRY)
+            return
+        raise KeyboardInterrupt
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGALRM)}
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
@@ -129,13 +213,14 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
             csv = Path(tmp) / "profile.csv"
             sc.profile.to_csv(csv)
             run_ssp = embed_profile_in_ssp(ssp, csv, Path(tmp) / "run.ssp")
+        logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
         try:
-            with contextlib.redirect_stderr(messages):
+            with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), \
+                    interrupts_outside_fmus():
                 raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
                                    parameter_set=fmpy_parameter_set(values))
         except FMICallException as e:
-            detail = messages.getvalue().strip().splitlines()
-            raise RunError(f"{detail[-1] if detail else e} ({e})") from None
+            raise RunError(fmu_error(e, messages.getvalue(), logged.getvalue())) from None
     if len(raw) != n:
         raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
     data = align_fmpy(raw, sc.step)
@@ -177,6 +262,52 @@ def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] |
         raise
     units_path(path).write_text("column,unit\n" + "".join(f"{n},{units[n]}\n" for n in data.dtype.names))
     return path
+
+
+#: The file whose presence marks a complete set of outputs in a folder: published last.
+COMPLETE_MARKER = "summary.json"
+
+
+def output_folder_problem(out: str | os.PathLike) -> str | None:
+    """Why results cannot be written to folder ``out`` (created if missing), or None."""
+    out = Path(out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".wallmo-probe-", dir=out)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as e:
+        return f"cannot write to the output folder {out}: {e.strerror or e}"
+    return None
+
+
+def publish_outputs(out: str | os.PathLike, write) -> list[Path]:
+    """Write a run's outputs so that an interrupted run leaves nothing that looks complete.
+
+    ``write(folder)`` writes the files into a private staging folder inside ``out``
+    and returns their paths.  Then the old COMPLETE_MARKER is removed, every file
+    is renamed into ``out`` (each rename is atomic: no file is ever seen half
+    written) and the marker comes last.  Returns the published paths.
+    """
+    out = Path(out)
+    problem = output_folder_problem(out)
+    if problem:
+        raise RunError(problem)
+    stage = Path(tempfile.mkdtemp(prefix=".wallmo-partial-", dir=out))
+    try:
+        staged = [Path(p) for p in write(stage)]
+        staged.sort(key=lambda p: p.name == COMPLETE_MARKER)
+        with contextlib.suppress(FileNotFoundError):
+            (out / COMPLETE_MARKER).unlink()
+        published = []
+        for p in staged:
+            dest = out / p.relative_to(stage)
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(p, dest)
+            published.append(dest)
+        return published
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 def read_csv(path: str | os.PathLike) -> np.ndarray:

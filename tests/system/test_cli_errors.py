@@ -1,0 +1,196 @@
+"""The command line on bad input: one clear line on stderr, exit status 1, never a traceback;
+results written so that an interrupted run leaves nothing that looks complete; Ctrl-C."""
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import zipfile
+
+import pytest
+
+from wallmo.system import run as run_mod
+
+
+def wallmo(*args, cwd=None, timeout=300):
+    return subprocess.run([sys.executable, "-m", "wallmo.cli", *args], capture_output=True,
+                          text=True, cwd=cwd, timeout=timeout)
+
+
+def one_line_error(p, *texts):
+    """``p`` failed with status 1 and exactly one line on stderr naming every text."""
+    assert p.returncode == 1, (p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stderr and "Traceback" not in p.stdout
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("wallmo: error: "), p.stderr
+    for text in texts:
+        assert text in lines[0], (text, lines[0])
+    return lines[0]
+
+
+def copy_ssp(src, dest, drop=(), replace=None):
+    """A copy of the SSP ``src`` without the members ``drop`` and with ``replace`` {name: bytes}."""
+    replace = replace or {}
+    with zipfile.ZipFile(src) as z, zipfile.ZipFile(dest, "w") as out:
+        for info in z.infolist():
+            if info.filename not in drop:
+                out.writestr(info, replace.get(info.filename, z.read(info)))
+    return dest
+
+
+@pytest.fixture(scope="module")
+def broken(built, tmp_path_factory):
+    """Broken SSPs: an FMU missing, an FMU that is not a zip, not a zip at all, truncated."""
+    d = tmp_path_factory.mktemp("broken")
+    ssp = built["ssp"]
+    data = ssp.read_bytes()
+    (d / "corrupt.ssp").write_bytes(b"PK\x03\x04 not really a zip " * 20)
+    (d / "truncated.ssp").write_bytes(data[: len(data) // 2])
+    return {
+        "no_fmu": copy_ssp(ssp, d / "no_fmu.ssp", drop=("resources/WallMoPlant.fmu",)),
+        "bad_fmu": copy_ssp(ssp, d / "bad_fmu.ssp", replace={"resources/WallMoController.fmu": b"garbage"}),
+        "no_ssd": copy_ssp(ssp, d / "no_ssd.ssp", drop=("SystemStructure.ssd",)),
+        "corrupt": d / "corrupt.ssp",
+        "truncated": d / "truncated.ssp",
+    }
+
+
+@pytest.mark.parametrize("case, texts", [
+    ("no_fmu", ["no_fmu.ssp is inconsistent: ", "resources/WallMoPlant.fmu is not in the SSP",
+                "more: see `wallmo check"]),
+    ("bad_fmu", ["bad_fmu.ssp: resources/WallMoController.fmu is not a valid FMU (not a zip archive"]),
+    ("no_ssd", ["no_ssd.ssp", "SystemStructure.ssd"]),
+    ("corrupt", ["corrupt.ssp: not a zip archive, so not an SSP (corrupt or truncated?): File is not a zip file"]),
+    ("truncated", ["truncated.ssp: not a zip archive, so not an SSP (corrupt or truncated?)"]),
+])
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_broken_ssp_is_one_line(broken, tmp_path, command, case, texts):
+    args = ["run", "lift", "--ssp", str(broken[case]), "--out", str(tmp_path / "o")] if command == "run" \
+        else ["check", str(broken[case])]
+    p = wallmo(*args)
+    if command == "check" and case in ("no_fmu", "bad_fmu", "no_ssd") and p.stdout:
+        # check lists every problem on stdout, one per line, and ends with the count
+        assert p.returncode == 1 and "Traceback" not in p.stderr + p.stdout
+        assert p.stdout.strip().splitlines()[-1].endswith("problem(s)")
+        assert any(texts[-1] in line or texts[0].split(" is ")[0] in line for line in p.stdout.splitlines())
+        return
+    one_line_error(p, *(texts if command == "run" else texts[:1]))
+    assert not (tmp_path / "o" / "results.csv").exists()
+
+
+@pytest.mark.parametrize("args, texts", [
+    (["run", "nope"], ["unknown scenario 'nope'; known: hold, lift, slide, move, install"]),
+    (["run", "lift", "--set", "speed=3"], ["scenario 'lift' has no parameter(s) speed; known: "]),
+    (["run", "lift", "--set", "q0=3"], ["scenario 'lift': a parameter has a value of the wrong type"]),
+    (["run", "lift", "--set", "q0=[2, 0.8, 0.4]"], ["q1 = 2 rad is outside the joint range"]),
+    (["run", "lift", "--payload", "500"],
+     ["WallMoPlant 'plant': error: payload = 500.0 kg is outside the allowed range [40, 130] kg",
+      "fmi2ExitInitializationMode failed with status 3 (error)"]),
+    (["run", "lift", "--set", "novalue"], ["--set 'novalue': expected NAME=VALUE"]),
+    (["compare", "nope"], ["unknown scenario 'nope'"]),
+])
+def test_unknown_scenario_or_parameter_is_one_line(built, tmp_path, args, texts):
+    one_line_error(wallmo(*args, "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o")), *texts)
+
+
+def test_missing_ssp_is_one_line(tmp_path):
+    one_line_error(wallmo("run", "lift", "--ssp", str(tmp_path / "missing.ssp"), "--out", str(tmp_path)),
+                   "missing.ssp: no such SSP file")
+    one_line_error(wallmo("check", str(tmp_path / "missing.ssp")), "missing.ssp: no such file")
+
+
+@pytest.mark.parametrize("out, text", [
+    ("a_file/sub", "Not a directory"),
+    ("/proc/wallmo_out", ""),
+])
+def test_unwritable_output_folder_is_one_line_before_the_run(built, tmp_path, out, text):
+    (tmp_path / "a_file").write_text("not a folder")
+    target = str(tmp_path / out) if not out.startswith("/") else out
+    t0 = time.monotonic()
+    p = wallmo("run", "install", "--ssp", str(built["ssp"]), "--out", target, cwd=tmp_path)
+    one_line_error(p, f"cannot write to the output folder {target}: ", text)
+    assert time.monotonic() - t0 < 30          # refused before the 5.8 s install run
+
+
+def test_outputs_appear_complete_or_not_at_all(tmp_path, monkeypatch):
+    """publish_outputs: files are staged, the completion marker goes first and comes back last."""
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.json").write_text("{}  # an older run\n")
+    (out / "notes.txt").write_text("the user's own file\n")
+
+    def write(folder):
+        paths = []
+        for name in ("results.csv", "tracking.png", "summary.json"):
+            (folder / name).write_text(name)
+            paths.append(folder / name)
+        return paths
+
+    def failing(folder):
+        (folder / "results.csv").write_text("half")
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_mod.publish_outputs(out, failing)           # interrupted while writing: out untouched
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "summary.json"]
+
+    real_replace, moved = os.replace, []
+
+    def interrupted_replace(a, b):
+        if moved:
+            raise KeyboardInterrupt                     # Ctrl-C after the first file is in place
+        moved.append(b)
+        real_replace(a, b)
+
+    monkeypatch.setattr(run_mod.os, "replace", interrupted_replace)
+    with pytest.raises(KeyboardInterrupt):
+        run_mod.publish_outputs(out, write)
+    monkeypatch.undo()
+    assert not (out / "summary.json").exists()          # no marker: does not look complete
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "results.csv"]
+    published = run_mod.publish_outputs(out, write)
+    assert [p.name for p in published][-1] == "summary.json"
+    assert (out / "summary.json").read_text() == "summary.json"
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "results.csv", "summary.json",
+                                                     "tracking.png"]
+
+
+def test_results_csv_is_never_half_written(tmp_path, monkeypatch):
+    """write_csv writes a temporary file and renames it: a failed write leaves the old file."""
+    import numpy as np
+
+    from wallmo.simulation import DTYPE
+
+    path = tmp_path / "results.csv"
+    run_mod.write_csv(np.zeros(3, DTYPE), path)
+    before = path.read_bytes()
+
+    def broken_writer(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    import fmpy.util
+    monkeypatch.setattr(fmpy.util, "write_csv", broken_writer)
+    with pytest.raises(OSError):
+        run_mod.write_csv(np.ones(5, DTYPE), path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv", "results.units.csv"]
+
+
+@pytest.mark.parametrize("delay", [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
+def test_ctrl_c_stops_a_run_cleanly(built, tmp_path, delay):
+    """SIGINT at several moments of an install run (about 20 s under fmpy): exit status 130,
+    one line, no traceback, no crash of the FMUs' native library, nothing that looks complete."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "wallmo.cli", "run", "install", "--ssp", str(built["ssp"]),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    assert proc.poll() is None, proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (proc.returncode, stdout, stderr)
+    assert stderr.strip().splitlines()[-1] == "wallmo: interrupted", stderr
+    for bad in ("Traceback", "Fatal", "fatal", "double free", "corrupted", "Aborted", "Segmentation"):
+        assert bad not in stderr + stdout, stderr
+    assert not (out / "summary.json").exists() and not (out / "results.csv").exists()
