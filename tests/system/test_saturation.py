@@ -64,12 +64,14 @@ def test_robust_path_error_stretch_goal(runs, bounds, case):
 @pytest.mark.parametrize("case", [c for c in CASES if c.primitive == "slide" and c.payload == 90.0],
                          ids=lambda c: c.name)
 def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
-    """The SSP under fmpy gives bit for bit what the core's simulation gives (so the
-    robustness grid, run on the core, stands for the co-simulation)."""
+    """The SSP under fmpy gives what the core's simulation gives (so the robustness grid, run
+    on the core, stands for the co-simulation).  Not bit for bit: the joystick FMU samples its
+    profile at fmpy's time, a sum of steps, which differs from k h by ~1e-15 s."""
     cosim = runs(case, "robust")
     ref = simulation.run(case.scenario(bounds[case.payload]["free"]), "robust")[1:]
     for f in cosim.dtype.names:
-        assert np.array_equal(cosim[f], ref[f]), f
+        assert np.allclose(cosim[f], ref[f], rtol=0, atol=1e-9), f
+    assert np.array_equal(cosim["lead"], ref["lead"])
 
 
 TIMED = [c for c in CASES if c.timed]
