@@ -26,6 +26,7 @@ import importlib
 import importlib.util
 import math
 import sys
+from abc import ABCMeta
 from pathlib import Path
 from typing import Any, NamedTuple, Optional
 
@@ -151,7 +152,61 @@ def report(slave: Fmi2Slave, msg: str) -> None:
     print(f"{slave.modelName} '{slave.instance_name}': error: {msg}", file=sys.stderr, flush=True)
 
 
-class WallMoSlave(Fmi2Slave):
+def _drop_repeated_path(entry: str) -> None:
+    """Keep one copy of ``entry`` on sys.path: pythonfmu 0.7.0 inserts the resources folder
+    at every instantiation, and a host's every failed import would search it each time."""
+    while sys.path.count(entry) > 1:
+        sys.path.reverse()
+        sys.path.remove(entry)      # the last copy
+        sys.path.reverse()
+
+
+#: References to slave modules' dicts, one per class statement that SlaveClass answered with
+#: the existing class (see there).
+_DICT_REFS: list = []
+
+
+class SlaveClass(ABCMeta):
+    """Metaclass of the WallMo slaves: each slave class is made once per module.
+
+    pythonfmu 0.7.0 finds the slave class at every fmi2Instantiate by running the
+    slave file again, in the module's globals with fresh locals (findClass in
+    PySlaveInstance.cpp).  Every run made a new class, which it then kept alive
+    (it never releases the lists of the classes' MROs): about 15 kB and one more
+    subclass of CoreStateSlave per instance.  It also releases one reference to
+    the module's dict, which it only borrowed (Py_DECREF of PyModule_GetDict).
+    So a class statement that runs again in a module that already has that
+    class returns the existing class, and the module's dict gets one reference
+    to make up for the one findClass takes away.
+    """
+
+    def __new__(mcls, name, bases, namespace, **kwargs):
+        scope = sys._getframe(1).f_globals          # where the class statement runs
+        existing = scope.get(name)
+        if isinstance(existing, mcls) and existing.__qualname__ == namespace.get("__qualname__"):
+            cell = namespace.get("__classcell__")   # methods using super() of the dropped body
+            if cell is not None:
+                cell.cell_contents = existing
+            _DICT_REFS.append(scope)
+            return existing
+        return super().__new__(mcls, name, bases, namespace, **kwargs)
+
+
+def end_of_slave_file(local_ns: dict, global_ns: dict, slave: str) -> None:
+    """Call last in a slave file as ``end_of_slave_file(locals(), globals(), "<class name>")``.
+
+    In pythonfmu's re-run of the file (see SlaveClass; locals are not the
+    module's globals there) this drops every class but the slave from the
+    locals, because findClass keeps a list alive for each class it finds.
+    In a normal import it does nothing.
+    """
+    if local_ns is global_ns:
+        return
+    for key in [k for k, v in local_ns.items() if isinstance(v, type) and k != slave]:
+        del local_ns[key]
+
+
+class WallMoSlave(Fmi2Slave, metaclass=SlaveClass):
     """FMI glue common to the WallMo slaves, around one core object ``self._model``.
 
     A subclass calls ``super().__init__(fmu_tag, variables, **kwargs)`` (this loads
@@ -176,6 +231,7 @@ class WallMoSlave(Fmi2Slave):
 
     def __init__(self, fmu_tag: str, variables, **kwargs):
         super().__init__(**kwargs)
+        _drop_repeated_path(self.resources)
         self._core = load_core(self.resources, fmu_tag)
         self._vars: tuple[Var, ...] = variables(self._core)
         self._model = None

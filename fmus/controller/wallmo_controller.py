@@ -8,7 +8,7 @@ are harmless.  Defaults give the install scenario.
 """
 from __future__ import annotations
 
-from wallmo_fmu_support import CoreStateSlave, Var, per_joint  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "controller"
 
@@ -92,3 +92,6 @@ class WallMoController(CoreStateSlave):
                          (self.q1, self.q2, self.q3), (self.qd1, self.qd2, self.qd3),
                          (self.tau1, self.tau2, self.tau3), (self.sat1, self.sat2, self.sat3))
         self._publish(self._model)
+
+
+end_of_slave_file(locals(), globals(), "WallMoController")   # see wallmo_fmu_support.SlaveClass

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from wallmo_fmu_support import Var, WallMoSlave  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import end_of_slave_file, Var, WallMoSlave  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "joystick"
 #: CSV in the FMU's resources used when scenario = 0 and profile_file is empty
@@ -85,3 +85,6 @@ class WallMoJoystick(WallMoSlave):
 
     def _get_fmu_state(self):
         return {**super()._get_fmu_state(), "_start_time": self._start_time}
+
+
+end_of_slave_file(locals(), globals(), "WallMoJoystick")   # see wallmo_fmu_support.SlaveClass

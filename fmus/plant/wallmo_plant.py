@@ -7,7 +7,7 @@ scenario.  The core is the copy bundled in this FMU's resources.
 """
 from __future__ import annotations
 
-from wallmo_fmu_support import CoreStateSlave, Var, per_joint  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "plant"
 #: Most internal RK4 steps one communication step may take (keeps a huge h from hanging the host).
@@ -101,3 +101,6 @@ class WallMoPlant(CoreStateSlave):
     def _advance(self, current_time: float, step_size: float) -> None:
         self._model.step((self.qd_ref1, self.qd_ref2, self.qd_ref3), step_size)
         self._publish(self._model)
+
+
+end_of_slave_file(locals(), globals(), "WallMoPlant")   # see wallmo_fmu_support.SlaveClass
