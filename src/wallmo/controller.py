@@ -174,7 +174,9 @@ class Controller:
             lead, s, sd = 0, self.s + sd0 * h, sd0
             if self.strategy == "paper" and sd0 != 0.0:
                 lead, s, sd = self._paper_leader(prim, q, qd, sat, sd0, s)
-        # joint-limit guard (issue 6): may hold s at the workspace boundary.
+        # joint-limit guard (issue 6): s brakes and stops at the workspace boundary (wallmo.limits).
+        from .limits import guard_path
+        lead, s, sd = guard_path(prim, self.s, lead, s, sd, self.xe0, h, q, self.p, 0.0 if robust else sd0)
         self.lead, self.s, self.s_dot = lead, s, sd
         tangent = prim.tangent(s, self.xe0, self.p)
         x_ref = prim.pose(s, self.xe0, self.p)

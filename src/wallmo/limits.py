@@ -50,7 +50,7 @@ MARGIN = (0.03, 0.02, 0.03)
 LOAD_MAX = 0.85
 #: Share of a drive's torque left after gravity that the guard budgets for
 #: braking (the rest covers the coupling between the joints and friction).
-BRAKE_SHARE = 0.5
+BRAKE_SHARE = 0.8
 #: Search step along the path for the segment's ends [m or rad], and how far
 #: the search goes at most; crossings are then bisected to BOUNDARY_TOL.
 SEARCH_STEP = 0.005
@@ -200,42 +200,73 @@ def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams)
     return path_brake(prim, s_end, 0.0, xe0, direction, p)[0]
 
 
+def stop_speed(a: float, room: float, h: float) -> float:
+    """Largest speed from which steps of h, slowing by a h each, stop within ``room``.
+
+    The discrete stopping distance from speed v is v^2 / (2 a) + v h / 2, so
+    v = sqrt((a h / 2)^2 + 2 a room) - a h / 2; a path that keeps to it slows by
+    exactly a h per step and comes to rest at the end of its room.
+    """
+    if room <= 0.0 or a <= 0.0:
+        return 0.0
+    half = 0.5 * a * h
+    return math.sqrt(half * half + 2.0 * a * room) - half
+
+
 def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a_s: float,
-                 p: RobotParams = DEFAULT) -> float:
+                 h: float, p: RobotParams = DEFAULT) -> float:
     """Largest |s_dot| at which each joint, from its *measured* position q, can still stop
-    MARGIN short of the limit it moves towards, braking at a_s along the path (rates = dq/ds)."""
+    MARGIN short of the limit it moves towards, braking at a_s along the path (rates = dq/ds;
+    the joint's room is taken along the path at its current rate)."""
     cap = math.inf
     for i in range(3):
         v = direction * rates[i]
         if abs(v) <= 1e-12:
             continue
         room = (p.q_max[i] - MARGIN[i] - q[i]) if v > 0 else (q[i] - p.q_min[i] - MARGIN[i])
-        cap = min(cap, math.sqrt(2.0 * a_s * max(room, 0.0) / abs(v)))
+        cap = min(cap, stop_speed(a_s, room / abs(v), h))
     return cap
 
 
 def guard_path(prim, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
-               q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[int, float, float]:
+               q: Sequence[float], p: RobotParams = DEFAULT,
+               s_dot_stick: float = 0.0) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
-    ``q`` the measured joints.  Returns the step unchanged when it is safe;
-    otherwise s_dot is capped (see the module docstring), s stays in
-    path_interval, and lead is 0.
+    ``q`` the measured joints.  ``s_dot_stick`` is the path speed the stick asks
+    for when the strategy commands a leading joint at that speed (the paper's
+    law), else 0.  Returns the step unchanged when it is safe; otherwise lead
+    is 0 and the guard sets the path: from s_prev at the capped speed (see the
+    module docstring; no faster than the stick, or than the proposal when
+    s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
+    stick's speed is within the cap, so once braking the guard keeps the path
+    until the stick asks for less.
     """
     ds = s - s_prev
-    if ds == 0.0 and s_dot == 0.0:
+    asked = s_dot_stick if s_dot_stick != 0.0 else (s_dot if s_dot != 0.0 else ds / h)
+    if asked == 0.0 and ds == 0.0:
         return lead, s, s_dot
-    direction = 1.0 if (ds if ds != 0.0 else s_dot) > 0 else -1.0
+    # the way the path actually goes (a leading joint may take it against the stick)
+    direction = 1.0 if (ds if ds != 0.0 else asked) > 0 else -1.0
+    if asked * direction < 0:
+        asked = ds / h
     xe0 = tuple(float(v) for v in xe0)
     s_lo, s_hi = path_interval(prim, xe0, p)
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
-    a_here, rates = path_brake(prim, s_prev, s_dot, xe0, direction, p)
-    a = min(a_here, _end_brake(prim, s_end, xe0, direction, p))
-    cap = min(math.sqrt(2.0 * a * room), measured_cap(q, rates, direction, a, p))
-    if abs(s_dot) <= cap and s_lo <= s <= s_hi and abs(ds) <= cap * h * (1 + 1e-12):
+    # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
+    # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
+    # a capped step then does not depend on what was asked.
+    a_rest, rates = path_brake(prim, s_prev, 0.0, xe0, direction, p)
+    a_rest = min(a_rest, _end_brake(prim, s_end, xe0, direction, p))
+    v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
+    a = min(a_rest, path_brake(prim, s_prev, v, xe0, direction, p)[0])
+    cap = min(stop_speed(a, room, h), measured_cap(q, rates, direction, a, h, p))
+    stick_towards_end = s_dot_stick * direction > 0
+    if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi
+            and (abs(s_dot_stick) <= cap or not stick_towards_end)):
         return lead, s, s_dot
-    sd = direction * min(abs(s_dot), cap)
-    s_new = min(max(s_prev + sd * h, s_lo), s_hi)
+    speed = min(cap, abs(asked))
+    s_new = min(max(s_prev + direction * speed * h, s_lo), s_hi)
     return 0, s_new, (s_new - s_prev) / h

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wallmo import simulation, study
+from wallmo.params import DEFAULT
 from wallmo.system import study as system_study
 from wallmo.system.run import run_fmpy
 
@@ -66,11 +67,15 @@ def test_robust_path_error_stretch_goal(runs, bounds, case):
 def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
     """The SSP under fmpy gives what the core's simulation gives (so the robustness grid, run
     on the core, stands for the co-simulation).  Not bit for bit: the joystick FMU samples its
-    profile at fmpy's time, a sum of steps, which differs from k h by ~1e-15 s."""
+    profile at fmpy's time, a sum of steps, which differs from k h by ~1e-15 s.  That reaches
+    the path speed (~1e-14), and the drives' PID gain (5e4) turns speed differences into
+    effort differences 5e4 times larger: efforts agree to 1e-9 of their limits (measured
+    3.7e-8 N.m in slide-3 with the joint-limit guard), everything else to 1e-9."""
     cosim = runs(case, "robust")
     ref = simulation.run(case.scenario(bounds[case.payload]["free"]), "robust")[1:]
+    limits = {f"tau{i + 1}": t for i, t in enumerate(DEFAULT.tau_max)}
     for f in cosim.dtype.names:
-        assert np.allclose(cosim[f], ref[f], rtol=0, atol=1e-9), f
+        assert np.allclose(cosim[f], ref[f], rtol=0, atol=1e-9 * limits.get(f, 1.0)), f
     assert np.array_equal(cosim["lead"], ref["lead"])
 
 

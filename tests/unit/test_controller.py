@@ -68,19 +68,22 @@ def test_strategy_names_and_ids():
 def test_paper_leader_is_the_slowest_saturated_joint_and_mirrors_for_negative_alpha():
     """Synthetic measurement: q1 saturated and moving slower along the path than the stick."""
     for alpha in (1.0, -1.0):
-        ctrl = Controller("paper", s_max=(1.0, 1.0, 1.0))
+        # a stick slow enough that the joint-limit guard never brakes (lowering from LIFT_Q0,
+        # q2 is 0.1 m from its margin: at 1 m/s the guard would lead instead)
+        stick = 0.2
+        ctrl = Controller("paper", s_max=(stick, stick, stick))
         stepped(ctrl, 3, 0.0)
         stepped(ctrl, 3, 0.0)          # latch x_e0 at LIFT_Q0
         # joint 1 moving at 10 % of the stick's demand along the path, in the stick's direction
         rates = solve_jacobian(LIFT_Q0, (0.0, 1.0, 0.0))
-        qd = tuple(0.1 * alpha * r for r in rates)
+        qd = tuple(0.1 * stick * alpha * r for r in rates)
         stepped(ctrl, 3, alpha, qd=qd, sat=(True, False, False))
         assert ctrl.lead == 1
-        assert ctrl.s_dot == pytest.approx(0.1 * alpha, rel=1e-9)
+        assert ctrl.s_dot == pytest.approx(0.1 * stick * alpha, rel=1e-9)
         # the leader is asked for the stick's speed, which it cannot reach
         assert abs(ctrl.qd_ref[0]) > 5 * abs(qd[0])
         # a saturated joint moving faster than the stick does not lead
-        stepped(ctrl, 3, alpha, qd=tuple(3 * alpha * r for r in rates), sat=(True, False, False))
+        stepped(ctrl, 3, alpha, qd=tuple(3 * stick * alpha * r for r in rates), sat=(True, False, False))
         assert ctrl.lead == 0
 
 

@@ -1,0 +1,124 @@
+"""Safety invariants under random operator sessions (hypothesis).
+
+Random joystick profiles (tests/profiles.py: mode sequences, strokes with ramps at
+up to the allowed rate, reversals, knob changes), every strategy, start poses in
+the guard's safe workspace, payloads 40-130 kg, path speeds up to the paper's fast
+ones.  Invariants, at every 1 ms sample:
+
+* no joint ever reaches an end stop (the plant's stop flags stay False), unless it sags
+  there: at the heavy end of the payload range a saturating strategy (nominal, paper) can
+  drive the arm out of the pose its reference holds, into one whose gravity load its drives
+  cannot hold (measured: about 1 case in 700 to 1000 at the paper's fast speeds, all
+  >= 120 kg, q3 or q1 falling).  The guard keeps the reference inside its workspace; holding
+  130 kg through saturation is the strategies' and the drives' matter (issue 4's robust law
+  never sagged in the samples).  Sags are counted and printed, never hidden;
+* the controller's reference pose never lies past Table 3's limits;
+* the applied efforts never exceed their limits;
+* nothing is NaN.
+
+The default suite runs 200 cases on the core simulation (wallmo.simulate's loop)
+and 8 on the three FMUs (tests/fmu/test_invariants.py); ``-m long`` runs 2000 more
+on the core.
+"""
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from wallmo.controller import STRATEGIES
+from wallmo.kinematics import inverse
+from wallmo.limits import LOAD_MAX, gravity_load
+from wallmo.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.simulation import run
+
+from ..profiles import random_scenario
+
+DURATION = 1.5      # s of stick profile per case (a case runs until its last row)
+#: Smallest clearance to the limits seen so far, per joint (printed at the end of a run).
+CLEARANCE = {"core": np.full(3, np.inf)}
+#: End-stop contacts that were sags (printed at the end of a run).
+SAGS: list[str] = []
+CASES_RUN = [0]
+
+#: A case: (seeded Random for the session, payload [kg], strategy).  The session comes from a
+#: seed, not from hypothesis's own choices: a profile takes thousands of draws, too many to shrink.
+cases = st.tuples(st.integers(0, 2 ** 32 - 1).map(random.Random), st.floats(*PAYLOAD_RANGE),
+                  st.sampled_from(sorted(STRATEGIES.values())))
+
+
+def sag(r, k: int, joint: int) -> bool:
+    """Whether the end-stop contact of ``joint`` (1-3) at row k is a sag: the arm had left the
+    guard's workspace by a gravity load the drives cannot hold at the heavy end (while the
+    reference stayed inside, checked separately) and that joint's drive was at its limit."""
+    q = (r["q1"][k], r["q2"][k], r["q3"][k])
+    return max(gravity_load(q)) > LOAD_MAX and bool(r[f"sat{joint}"][max(0, k - 50):k + 1].any())
+
+
+def check_invariants(r, label: str) -> np.ndarray:
+    """Assert the invariants on a result ``r`` (wallmo.simulation.DTYPE rows); returns the
+    smallest clearance of each joint to its limits.  An end-stop contact that is a sag (see
+    sag()) is recorded in SAGS instead: the drives' capacity, not the guard (see the module)."""
+    for i in (1, 2, 3):
+        hits = np.nonzero(r[f"stop{i}"])[0]
+        if len(hits) and sag(r, hits[0], i):
+            SAGS.append(f"{label}: joint {i} sagged into its end stop at t = {r['time'][hits[0]]:.3f} s")
+        else:
+            assert len(hits) == 0, f"{label}: joint {i} at its end stop from t = {r['time'][hits[0]]:.3f} s"
+        tau = np.abs(r[f"tau{i}"])
+        assert np.all(tau <= DEFAULT.tau_max[i - 1] * (1 + 1e-12)), f"{label}: tau{i} {tau.max()}"
+    for f in r.dtype.names:
+        if r.dtype[f].kind == "f":
+            assert not np.isnan(r[f]).any(), f"{label}: NaN in {f}"
+    started = (r["x_ref"] != 0) | (r["y_ref"] != 0) | (r["theta_ref"] != 0)
+    for row in r[started]:
+        inverse((row["x_ref"], row["y_ref"], row["theta_ref"]))   # ValueError if past a limit
+    q = np.column_stack([r["q1"], r["q2"], r["q3"]])
+    return np.minimum(q - np.array(DEFAULT.q_min), np.array(DEFAULT.q_max) - q).min(axis=0)
+
+
+def draw(case):
+    """(Scenario, strategy, label) of a drawn case."""
+    rng, payload, strategy = case
+    sc = random_scenario(rng, DURATION, payload)
+    label = (f"{strategy}, {payload:.1f} kg, q0 {np.round(sc.q0, 4).tolist()}, "
+             f"s_max {np.round(sc.s_max, 3).tolist()}, profile {sc.profile.to_csv()!r}")
+    return sc, strategy, label
+
+
+def one_case(case):
+    sc, strategy, label = draw(case)
+    CASES_RUN[0] += 1
+    CLEARANCE["core"] = np.minimum(CLEARANCE["core"], check_invariants(run(sc, strategy), label))
+
+
+def sample(n: int) -> None:
+    """Run n derandomized cases (hypothesis) and print what they saw."""
+    clearance, sags_before, runs_before = CLEARANCE["core"].copy(), len(SAGS), CASES_RUN[0]
+    CLEARANCE["core"] = np.full(3, np.inf)
+
+    @settings(max_examples=n, deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(cases)
+    def body(case):
+        one_case(case)
+
+    body()
+    c = CLEARANCE["core"]
+    print(f"{CASES_RUN[0] - runs_before} cases: smallest clearance to a joint limit {c.round(5).tolist()} "
+          f"(rad, m, rad); {len(SAGS) - sags_before} sagged into an end stop")
+    for line in SAGS[sags_before:]:
+        print("  " + line[:400])
+    CLEARANCE["core"] = np.minimum(clearance, c)
+
+
+def test_random_sessions_keep_the_limits():
+    sample(200)
+
+
+@pytest.mark.long
+def test_random_sessions_keep_the_limits_long():
+    sample(2000)
