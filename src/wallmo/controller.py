@@ -167,8 +167,12 @@ class Controller:
             return
         sd0 = alpha * knob * self.s_max[mode - 1]
         if robust:
-            sdd = self.robust.step(sd0, self.s_dot, tau, sat, h)
-            sd = sd0 if self.robust.free else self.s_dot + sdd * h
+            # The workspace guard caps the joystick's demand, which the planner then follows
+            # within the drives' efforts (cutting the planner's own speed would step the efforts).
+            from .limits import guard_path as _guard
+            sd_dem = _guard(prim, self.s, 0, self.s + sd0 * h, sd0, self.xe0, h, q, self.p, sd0)[2]
+            sdd = self.robust.step(sd_dem, self.s_dot, tau, sat, h)
+            sd = sd_dem if self.robust.free else self.s_dot + sdd * h
             lead, s = self.robust.lead, self.s + sd * h
         else:
             lead, s, sd = 0, self.s + sd0 * h, sd0
@@ -176,7 +180,10 @@ class Controller:
                 lead, s, sd = self._paper_leader(prim, q, qd, sat, sd0, s)
         # joint-limit guard (issue 6): s brakes and stops at the workspace boundary (wallmo.limits).
         from .limits import guard_path
-        lead, s, sd = guard_path(prim, self.s, lead, s, sd, self.xe0, h, q, self.p, 0.0 if robust else sd0)
+        if robust:      # its demand was guarded above: this is the last resort; lead stays robust's
+            s, sd = guard_path(prim, self.s, lead, s, sd, self.xe0, h, q, self.p, 0.0)[1:]
+        else:
+            lead, s, sd = guard_path(prim, self.s, lead, s, sd, self.xe0, h, q, self.p, sd0)
         self.lead, self.s, self.s_dot = lead, s, sd
         tangent = prim.tangent(s, self.xe0, self.p)
         x_ref = prim.pose(s, self.xe0, self.p)
