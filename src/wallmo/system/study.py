@@ -156,7 +156,7 @@ def install_full_speed(ssp, strategies=STRATEGY_NAMES) -> list[dict[str, Any]]:
 # report
 
 
-def _f(v: Any, nd: int = 3) -> str:
+def _f(v: Any, nd: int = 4) -> str:
     if isinstance(v, bool):
         return "yes" if v else "**no**"
     if isinstance(v, (int, np.integer)):
@@ -336,8 +336,9 @@ term (D = 500 against joint inertias of tens of kg.m^2) their references' steps 
 into their efforts and back onto the leader through the arm's inertial coupling. That loop has a
 gain near 1 with a two-step delay, so it rings: the leader alternates between joints (up to the
 switch counts in the tables) and the pose leaves the path by millimetres to centimetres. With the
-paper's own 0.2 s stick ramp at 90 kg it holds 1.9 mm, proportional to the step (3.8 / 1.9 /
-0.94 / 0.47 mm at 2 / 1 / 0.5 / 0.25 ms, docs/core.md): the followers' delay. Eq. 6 also never
+paper's own 0.2 s stick ramp at 90 kg it holds 1.9 mm, and before the joint-limit guard braked the
+end of that run the error was proportional to the step (3.8 / 1.9 / 0.94 / 0.47 mm at 2 / 1 /
+0.5 / 0.25 ms, docs/core.md): the followers' delay. Eq. 6 also never
 picks a joint that saturates while braking (it runs ahead of the path, so it is never the
 slowest): Move leaves the path when the stick is released.
 
@@ -363,27 +364,38 @@ What had to be added, each found by a failure in the robustness grid while the l
   drive saturates, sdd steps back along a only if a is well identified and agrees with the
   saturation's sign; otherwise |sdd| is halved.
 * *Ringing.* The drives' modes (44-50 Hz with zeta 0.15, and 138 Hz) ring when the effort steps
-  from one limit to the other (accelerate to brake). While a bound is active, sdd moves at most
-  4 % of the feasible interval per step and only 40 % of the way to a looser bound. Tuning map
-  over the 228-case grid: eta >= 0.7, kappa >= 0.08, rho >= 0.995 or K_n = 50 each produced
-  catastrophic cases (end stops, 0.2-2 m); the chosen values sit inside the region where none
-  occurs.
+  from one limit to the other (accelerate to brake). Once the bounds are known, sdd moves at most
+  4 % of the feasible interval per step, and while a bound is active only 40 % of the way to a
+  looser one. Tuning map over the 228-case grid (measured with the prototype, before the guard):
+  eta = 0.7 (475 mm) and K_n = 50 (496 mm) gave runaways; kappa = 0.08 (5.1 mm) and rho = 0.995
+  (1.5 mm and end stops) missed the goals; eta 0.3-0.5, kappa 0.03-0.05, rho 0.98-0.99 and K_n
+  10-30 all held 0.9 mm. The chosen values sit inside that region.
 * *Residual saturation.* Brief saturations still happen (the effort ripple, model drift), and
   with speed-controlled drives their position error stays. After one, the pose error across the
   path is corrected with {k_normal} 1/s (the paper's operational-space gains, 0.5-1 1/s, take
   seconds). Without it slide at 40-60 kg reached 2.3-3.6 mm.
 
-**What blocks the time goal at light payloads.** The time-optimal bound assumes a continuous
-effort at the limit. With a speed reference held over each 1 ms step, the drive's effort
-ripples inside the step, and the value the plant reports (the step's end) is the step's peak: the
-delivered mean is lower (the effort-use numbers above). Keeping the peak inside the limit, as the
-robust law must to keep the path, leaves that share of the headroom unused, and the headroom
-above gravity is what accelerates: the loss is largest where gravity takes least of the limit.
-The workspace guard (wallmo.limits, issue 6) adds to it: from the paper's start pose a light
-panel at full speed would not stop before q2's range ends, so the guard caps the path speed
-before 0.3 m. Two steps of latency (the controller acts on the previous sample, the plant on the
-previous command) and the identification ramp cost about 3 ms more. A strategy that lets the
-leading drive saturate (the paper's) gets closer to the bound, and pays for it with the path.
+**What blocks the time goal below 130 kg.** Three things, measured (the effort-use line above
+gives the first two):
+
+* *The drives' in-step effort ripple* (90 and 130 kg). The time-optimal bound assumes a continuous
+  effort at the limit. With a speed reference held over each 1 ms step, the drive's effort ripples
+  inside the step, and the value the plant reports (the step's end) is the step's peak: the
+  delivered mean is lower (90 kg: 0.934 of the limit delivered while 0.975 is reported). Keeping
+  the peak inside the limit, as the robust law must to keep the path, leaves that share unused,
+  and only the headroom above gravity accelerates, so a few per cent of effort cost about twice as
+  much of the path acceleration.
+* *The workspace guard* (40 kg). From the paper's start pose a 40 kg panel lifted as fast as the
+  drives allow passes 0.3 m at about 4.5 m/s with less than 0.2 m of q2's range left, more than
+  it could brake in; the joint-limit guard (wallmo.limits, issue 6) therefore caps the path speed
+  before 0.3 m (joint 1 reports only 0.78 of its limit on average). Without the guard the robust
+  law measured 1.16x (4.32 m/s) and 1.13x against t*(3 m/s) here.
+* *Latency and identification*: the controller acts on the previous sample and the plant on the
+  previous command, and |sdd| ramps up over the first few steps while the efforts are learnt:
+  about 3 ms, 1 % at 90 kg.
+
+A strategy that lets the leading drive saturate (the paper's) gets closer to the bound in
+continuous time, and pays for it with the path.
 
 **Install at full stick speed.** The joystick commands a speed, and the scripted operator
 releases the stick after the distance it would cover at that speed. When the drives cannot give
