@@ -507,7 +507,7 @@ def section_sweep(ssp: Path, n_cases: int, rounds: int, out_dir: Path) -> dict[s
                for r1, r2 in zip(results[1], results[2]))
     ok = sum(r["status"] == "ok" for r in results[2])
     sweep.write_table(results[2], out_dir / "sweep64.csv")
-    sweep.plot_summary(results[2], out_dir / "sweep64.png", f"bench: {n_cases} seeded cases")
+    sweep.plot_summary(results[2], out_dir / "sweep64.png", "bench.perf sweep, 2 workers")
     m1, m2 = median(walls[1]), median(walls[2])
     case_s = sum(r["wall_s"] for r in results[2])
     out = {"cases": n_cases, "ok": ok, "rounds": rounds, "wall_s": walls, "median_1": m1, "median_2": m2,
@@ -580,6 +580,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="runs per median (default 5, at least 5 for a/b)")
     ap.add_argument("--quick", action="store_true", help="smoke run: 3 repeats, 1/10 of the scaling times, "
                                                          "16 sweep cases")
+    ap.add_argument("--sweep-rounds", type=int, default=3, help="1-vs-2-worker rounds of the sweep (default 3)")
     ap.add_argument("--out", default=str(RESULTS), help=f"results folder (default {RESULTS.relative_to(ROOT)})")
     args = ap.parse_args(argv)
     sections = args.only or ["floor", "profile", "scaling", "steps", "sweep"]
@@ -610,7 +611,8 @@ def main(argv: list[str] | None = None) -> int:
     if "steps" in sections:
         report["steps"] = section_steps(ssps, 1 if args.quick else 3, out_dir / "step_tradeoff.png")
     if "sweep" in sections:
-        report["sweep"] = section_sweep(real, 16 if args.quick else 64, 1 if args.quick else 2, out_dir)
+        report["sweep"] = section_sweep(real, 16 if args.quick else 64, 1 if args.quick else args.sweep_rounds,
+                                        out_dir)
     json_path.write_text(json.dumps(report, indent=1, default=float) + "\n")
     _print(f"\nwrote {json_path}")
     return 0

@@ -102,3 +102,18 @@ def test_sweep_command_on_an_existing_cluster(built, tmp_path):
         assert len(client.scheduler_info()["workers"]) == 1     # the cluster is still up
     finally:
         sweep.close_client(client)
+
+
+def test_parquet_table_has_typed_columns(tmp_path):
+    """With pyarrow, the table is also Parquet: numbers as float64, text as strings, missing as null."""
+    pq = pytest.importorskip("pyarrow.parquet")
+    rows = [{"index": 0, "scenario": "lift", "strategy": "paper", "payload": 40.0, "step": 1e-3, "h_int": None,
+             "status": "ok", "error": "", "wall_s": 0.3, "worker": "h:1", "max_path_error_mm": 1.5,
+             "targets_hit": True},
+            {"index": 1, "scenario": "lift", "strategy": "paper", "payload": 90.0, "step": 5e-3, "h_int": None,
+             "status": "failed", "error": "RunError: h_int", "wall_s": float("nan"), "worker": "h:2"}]
+    written = sweep.write_table(rows, tmp_path / "sweep.csv")
+    assert [p.suffix for p in written] == [".csv", ".parquet"]
+    t = pq.read_table(written[1]).to_pydict()
+    assert t["max_path_error_mm"] == [1.5, None] and t["error"] == ["", "RunError: h_int"]
+    assert t["wall_s"] == [0.3, None] and t["targets_hit"] == [True, None] and t["h_int"] == [None, None]

@@ -269,11 +269,27 @@ def write_table(rows: Sequence[dict[str, Any]], path: str | os.PathLike) -> list
         import pyarrow.parquet as pq
     except ImportError:
         return written
-    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
+    table = pa.table({c: _arrow_column(pa, [r.get(c) for r in rows]) for c in cols})
     parquet = path.with_suffix(".parquet")
     pq.write_table(table, parquet)
     written.append(parquet)
     return written
+
+
+def _missing(v: Any) -> bool:
+    return v is None or (isinstance(v, float) and math.isnan(v))
+
+
+def _arrow_column(pa, values: list):
+    """One typed Arrow column: bool, float64 or (if any value is text) string; missing is null."""
+    present = [v for v in values if not _missing(v)]
+    if present and all(isinstance(v, bool) for v in present):
+        kind, conv = pa.bool_(), bool
+    elif all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in present):
+        kind, conv = pa.float64(), float
+    else:
+        kind, conv = pa.string(), str
+    return pa.array([None if _missing(v) else conv(v) for v in values], type=kind)
 
 
 def read_table(path: str | os.PathLike) -> list[dict[str, Any]]:
