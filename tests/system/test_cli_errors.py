@@ -180,11 +180,13 @@ def test_results_csv_is_never_half_written(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize("delay", [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
 def test_ctrl_c_stops_a_run_cleanly(built, tmp_path, delay):
-    """SIGINT at several moments of an install run (about 20 s under fmpy): exit status 130,
-    one line, no traceback, no crash of the FMUs' native library, nothing that looks complete."""
+    """SIGINT at several moments of an install run (60 s simulated, at least 10 s under fmpy; the
+    plain 5.8 s install ends within 3 s): exit status 130, one line, no traceback, no crash of the
+    FMUs' native library, nothing that looks complete."""
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "wallmo.cli", "run", "install", "--ssp", str(built["ssp"]),
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                             "--stop-time", "60", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(delay)
     assert proc.poll() is None, proc.communicate()
     proc.send_signal(signal.SIGINT)
