@@ -11,7 +11,7 @@ from fmpy import extract
 from hypothesis import HealthCheck, given, settings
 
 from ..profiles import run_fmus
-from ..unit.test_invariants import cases, check_invariants, draw
+from ..unit.test_invariants import SAGS, cases, check_invariants, draw
 
 MODELS = ("WallMoPlant", "WallMoController", "WallMoJoystick")
 
@@ -31,7 +31,11 @@ def test_random_sessions_on_the_fmus_keep_the_limits(built, unzipped, tmp_path):
         nonlocal clearance
         sc, strategy, label = draw(case)
         r = run_fmus(built, unzipped, sc, strategy, tmp_path)
-        clearance = np.minimum(clearance, check_invariants(r, label))
+        seen = check_invariants(r, label)          # None: a sag, recorded in SAGS
+        if seen is not None:
+            clearance = np.minimum(clearance, seen)
 
+    sags = len(SAGS)
     fmu_case()
-    print(f"FMUs: smallest clearance to a joint limit {clearance.round(5).tolist()} (rad, m, rad)")
+    print(f"FMUs: {len(SAGS) - sags} sagged into an end stop; the others' smallest clearance to a "
+          f"joint limit {clearance.round(5).tolist()} (rad, m, rad)")

@@ -50,22 +50,25 @@ cases = st.tuples(st.integers(0, 2 ** 32 - 1).map(random.Random), st.floats(*PAY
                   st.sampled_from(sorted(STRATEGIES.values())))
 
 
-def sag(r, k: int, joint: int) -> bool:
-    """Whether the end-stop contact of ``joint`` (1-3) at row k is a sag: the arm had left the
-    guard's workspace by a gravity load the drives cannot hold at the heavy end (while the
-    reference stayed inside, checked separately) and that joint's drive was at its limit."""
+def sag(r, k: int) -> bool:
+    """Whether an end-stop contact at row k is a sag: the arm had left the guard's workspace
+    for a pose whose gravity load the drives cannot hold at the heavy end (while the reference
+    stayed inside, checked separately), with a drive at its limit in the last 50 ms.  The
+    joint at the stop need not be the one that sags (q3 falling drags q2 back, for one)."""
     q = (r["q1"][k], r["q2"][k], r["q3"][k])
-    return max(gravity_load(q)) > LOAD_MAX and bool(r[f"sat{joint}"][max(0, k - 50):k + 1].any())
+    window = slice(max(0, k - 50), k + 1)
+    return max(gravity_load(q)) > LOAD_MAX and any(r[f"sat{i}"][window].any() for i in (1, 2, 3))
 
 
-def check_invariants(r, label: str) -> np.ndarray:
+def check_invariants(r, label: str) -> np.ndarray | None:
     """Assert the invariants on a result ``r`` (wallmo.simulation.DTYPE rows); returns the
-    smallest clearance of each joint to its limits.  An end-stop contact that is a sag (see
-    sag()) is recorded in SAGS instead: the drives' capacity, not the guard (see the module)."""
+    smallest clearance of each joint to its limits, or None for a case that sagged into an
+    end stop (see sag(); recorded in SAGS: the drives' capacity, not the guard)."""
+    sagged = []
     for i in (1, 2, 3):
         hits = np.nonzero(r[f"stop{i}"])[0]
-        if len(hits) and sag(r, hits[0], i):
-            SAGS.append(f"{label}: joint {i} sagged into its end stop at t = {r['time'][hits[0]]:.3f} s")
+        if len(hits) and sag(r, hits[0]):
+            sagged.append(f"q{i} at t = {r['time'][hits[0]]:.3f} s")
         else:
             assert len(hits) == 0, f"{label}: joint {i} at its end stop from t = {r['time'][hits[0]]:.3f} s"
         tau = np.abs(r[f"tau{i}"])
@@ -76,6 +79,9 @@ def check_invariants(r, label: str) -> np.ndarray:
     started = (r["x_ref"] != 0) | (r["y_ref"] != 0) | (r["theta_ref"] != 0)
     for row in r[started]:
         inverse((row["x_ref"], row["y_ref"], row["theta_ref"]))   # ValueError if past a limit
+    if sagged:
+        SAGS.append(f"{label}: sagged into an end stop ({', '.join(sagged)})")
+        return None
     q = np.column_stack([r["q1"], r["q2"], r["q3"]])
     return np.minimum(q - np.array(DEFAULT.q_min), np.array(DEFAULT.q_max) - q).min(axis=0)
 
@@ -92,7 +98,9 @@ def draw(case):
 def one_case(case):
     sc, strategy, label = draw(case)
     CASES_RUN[0] += 1
-    CLEARANCE["core"] = np.minimum(CLEARANCE["core"], check_invariants(run(sc, strategy), label))
+    clearance = check_invariants(run(sc, strategy), label)
+    if clearance is not None:
+        CLEARANCE["core"] = np.minimum(CLEARANCE["core"], clearance)
 
 
 def sample(n: int) -> None:
@@ -108,10 +116,10 @@ def sample(n: int) -> None:
 
     body()
     c = CLEARANCE["core"]
-    print(f"{CASES_RUN[0] - runs_before} cases: smallest clearance to a joint limit {c.round(5).tolist()} "
-          f"(rad, m, rad); {len(SAGS) - sags_before} sagged into an end stop")
+    print(f"{CASES_RUN[0] - runs_before} cases: {len(SAGS) - sags_before} sagged into an end stop; "
+          f"the others' smallest clearance to a joint limit {c.round(5).tolist()} (rad, m, rad)")
     for line in SAGS[sags_before:]:
-        print("  " + line[:400])
+        print("  " + line[:160] + " ... " + line[-60:])
     CLEARANCE["core"] = np.minimum(clearance, c)
 
 
