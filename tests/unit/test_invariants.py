@@ -8,8 +8,8 @@ ones.  Invariants, at every 1 ms sample:
 * no joint ever reaches an end stop (the plant's stop flags stay False), unless it sags
   there: at the heavy end of the payload range a saturating strategy (nominal, paper) can
   drive the arm out of the pose its reference holds, into one whose gravity load its drives
-  cannot hold (measured: about 1 case in 700 to 1000 at the paper's fast speeds, all
-  >= 120 kg, q3 or q1 falling).  The guard keeps the reference inside its workspace; holding
+  cannot hold (measured: 1 of the 2000 long cases, 2 of about 4200 fuzzed ones, all
+  paper or nominal at 123-128 kg, q3 or q1 falling).  The guard keeps the reference inside its workspace; holding
   130 kg through saturation is the strategies' and the drives' matter (issue 4's robust law
   never sagged in the samples).  Sags are counted and printed, never hidden;
 * the controller's reference pose never lies past Table 3's limits;
