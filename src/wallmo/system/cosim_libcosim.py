@@ -34,8 +34,8 @@ from .. import scenarios
 from ..analysis import summary
 from ..controller import strategy_name
 from ..simulation import DTYPE
-from .run import SOURCES, Run, RunError, needs_embedded_profile, prepare_run
-from .ssp import COMPONENTS, bound_values, embed_profile_in_ssp, fmu_variables, rebind_ssp
+from .run import SOURCES, Run, RunError, prepare_run, ssp_with_profile
+from .ssp import COMPONENTS, bound_values, fmu_variables, rebind_ssp
 
 NS_PER_S = 1_000_000_000
 
@@ -85,11 +85,7 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
     log_output_level(CosimLogLevel.FATAL)      # FMU errors come back in the RunError, on one line
     messages = io.StringIO()
     with tempfile.TemporaryDirectory(prefix="wallmo_libcosim_") as tmp:
-        run_ssp = ssp
-        if needs_embedded_profile(scenario, params):
-            csv = Path(tmp) / "profile.csv"
-            sc.profile.to_csv(csv)
-            run_ssp = embed_profile_in_ssp(ssp, csv, Path(tmp) / "profile.ssp")
+        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp))
         if not applies_unchanged(run_ssp, values):
             run_ssp = rebind_ssp(run_ssp, values, Path(tmp) / "run.ssp")
         with contextlib.redirect_stderr(messages):

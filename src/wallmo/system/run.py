@@ -193,6 +193,17 @@ def interrupts_outside_fmus():
             signal.signal(sig, h)
 
 
+def ssp_with_profile(ssp: Path, sc: scenarios.Scenario, scenario: str, params: dict[str, Any],
+                     tmp: Path) -> Path:
+    """``ssp``, or a copy in ``tmp`` whose joystick FMU plays ``sc``'s profile when the run
+    needs one other than the built-in (:func:`needs_embedded_profile`)."""
+    if not needs_embedded_profile(scenario, params):
+        return ssp
+    csv = tmp / "profile.csv"
+    sc.profile.to_csv(csv)
+    return embed_profile_in_ssp(ssp, csv, tmp / "profile.ssp")
+
+
 def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
              strategy: str | int = "nominal", step: float | None = None,
              stop_time: float | None = None, check: bool = True, **params: Any) -> Run:
@@ -208,11 +219,7 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params)
     messages = io.StringIO()
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
-        run_ssp = ssp
-        if needs_embedded_profile(scenario, params):
-            csv = Path(tmp) / "profile.csv"
-            sc.profile.to_csv(csv)
-            run_ssp = embed_profile_in_ssp(ssp, csv, Path(tmp) / "run.ssp")
+        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp))
         logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
         try:
             with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), \
