@@ -45,6 +45,7 @@ import math
 from typing import Sequence
 
 from .kinematics import forward, solve_jacobian
+from .limits import guard_path
 from .params import DEFAULT, RobotParams
 from .pathspeed import RobustPathSpeed
 from .primitives import BY_MODE, gamma
@@ -169,8 +170,7 @@ class Controller:
         if robust:
             # The workspace guard caps the joystick's demand, which the planner then follows
             # within the drives' efforts (cutting the planner's own speed would step the efforts).
-            from .limits import guard_path as _guard
-            sd_dem = _guard(prim, self.s, 0, self.s + sd0 * h, sd0, self.xe0, h, q, self.p, sd0)[2]
+            sd_dem = guard_path(prim, self.s, 0, self.s + sd0 * h, sd0, self.xe0, h, q, self.p, sd0)[2]
             sdd = self.robust.step(sd_dem, self.s_dot, tau, sat, h)
             sd = sd_dem if self.robust.free else self.s_dot + sdd * h
             lead, s = self.robust.lead, self.s + sd * h
@@ -179,7 +179,6 @@ class Controller:
             if self.strategy == "paper" and sd0 != 0.0:
                 lead, s, sd = self._paper_leader(prim, q, qd, sat, sd0, s)
         # joint-limit guard (issue 6): s brakes and stops at the workspace boundary (wallmo.limits).
-        from .limits import guard_path
         if robust:      # its demand was guarded above: this is the last resort; lead stays robust's
             s, sd = guard_path(prim, self.s, lead, s, sd, self.xe0, h, q, self.p, 0.0)[1:]
         else:
