@@ -26,7 +26,8 @@ saturation:
   which identifies the models before the first effort can reach a limit;
 * relaxation: while a bound is active, sdd moves only ETA of the way to a
   larger bound in one step;
-* jerk: while a bound is active, sdd moves at most KAPPA * (hi - lo) per step.
+* jerk: once the bounds are known, sdd moves at most KAPPA * (hi - lo) per step, and it
+  eases off in time to meet the joystick's speed without passing it.
 
 Nothing here knows a mass or an inertia: it uses the efforts and saturation
 flags the plant measures, and what it learns from them.  When no bound is
@@ -239,6 +240,16 @@ class RobustPathSpeed:
         if lo <= hi and math.isfinite(lo) and math.isfinite(hi):
             j = t.kappa * (hi - lo)
             sdd = min(max(sdd, prev - j), prev + j)
+            # approach the joystick's speed without passing it: at most the sdd from which the
+            # jerk limit can still bring sdd to 0 within the remaining speed gap
+            gap = sd_joy - sd
+            if sdd * gap > 0:
+                reach = math.sqrt(2.0 * j * abs(gap) / h)
+                if abs(sdd) > reach:
+                    sdd = math.copysign(reach, gap)
+            # never past the joystick's speed (unless an effort bound demands it)
+            sdd = min(sdd, gap / h) if gap >= 0 else max(sdd, gap / h)
+            sdd = min(max(sdd, lo), hi)
         cap = max(t.seed, t.growth * abs(prev))
         sdd = min(max(sdd, -cap), cap)
         self.limit = limit

@@ -148,3 +148,12 @@ def test_robust_mode_change_waits_until_the_path_is_at_rest():
         if c.mode == 2:
             break
     assert c.mode == 2 and c.s == 0.0
+
+
+def test_robust_never_exceeds_the_joystick_speed():
+    """The operator's speed is a limit: the eased jerk limit lands on it, never past it."""
+    for case in study.cases():
+        sc = case.scenario(0.3)          # Lift-up length from a nominal 0.3 s bound
+        r = simulation.run(sc, "robust")
+        top = sc.s_max[{"move": 0, "slide": 1, "lift": 2}[case.primitive]]
+        assert np.max(np.abs(r["s_dot"])) <= top * (1 + 1e-12), case.name
