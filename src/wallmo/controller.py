@@ -17,6 +17,7 @@ from typing import Sequence
 
 from .kinematics import forward, solve_jacobian
 from .params import DEFAULT, RobotParams
+from .payload import PayloadEstimate
 from .prediction import JACOBI_DELAY, Predictor
 from .primitives import BY_MODE, OPERATOR_S_MAX
 from .state import Field, Stateful
@@ -73,7 +74,7 @@ class Controller(Stateful):
     STATE = (Field("steps", int), Field("started", bool), Field("mode", int), Field("xe0", float, 3),
              Field("s"), Field("s_dot"), Field("lead", int), Field("qd_ref", float, 3),
              Field("x_ref"), Field("y_ref"), Field("theta_ref"), Field("predictor", Predictor),
-             Field("strategy", Strategy))
+             Field("payload", PayloadEstimate), Field("strategy", Strategy))
 
     def __init__(self, strategy: int | str = "nominal", s_max: Sequence[float] = OPERATOR_S_MAX,
                  kp: Sequence[float] | None = None, params: RobotParams = DEFAULT,
@@ -92,6 +93,8 @@ class Controller(Stateful):
         self.compensate = delay is not None
         self.delay = JACOBI_DELAY if delay is None else delay
         self.predictor = Predictor(self.delay, params)
+        #: the payload interval identified from the measured efforts at rest
+        self.payload = PayloadEstimate(params)
         self.strategy: Strategy = law(params, self.delay)
         self.reset()
 
@@ -107,6 +110,7 @@ class Controller(Stateful):
         self.qd_ref = (0.0, 0.0, 0.0)
         self.x_ref = self.y_ref = self.theta_ref = 0.0
         self.predictor.reset()
+        self.payload.reset()
         self.strategy.reset()
 
     def step(self, t: float, h: float, u: Inputs) -> None:
@@ -118,6 +122,8 @@ class Controller(Stateful):
             self.s_dot = 0.0
             self.predictor.reset()
             return
+        self.payload.observe(u.q, u.qd, u.tau, u.sat)
+        u = u._replace(payloads=self.payload.interval)
         if not self.compensate:
             self._law(h, u)
             return

@@ -58,10 +58,10 @@ SEARCH_EXTENT = 4.0
 BOUNDARY_TOL = 1e-9
 
 
-@lru_cache(maxsize=16)
-def _payload_models(p: RobotParams):
-    """arm_model of ``p`` at both ends of the payload range."""
-    return tuple(arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+@lru_cache(maxsize=64)
+def _payload_models(p: RobotParams, payloads: tuple[float, float] = PAYLOAD_RANGE):
+    """arm_model of ``p`` at both ends of the payload interval ``payloads`` [kg]."""
+    return tuple(arm_model(p.with_payload(m)) for m in payloads)
 
 
 def gravity_load(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, float, float]:
@@ -155,8 +155,8 @@ def path_interval(prim, xe0: tuple, p: RobotParams = DEFAULT) -> tuple[float, fl
     return ends[0], ends[1]
 
 
-def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT
-               ) -> tuple[float, tuple]:
+def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT,
+               *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple[float, tuple]:
     """(deceleration of s the drives can give [per s^2], dq/ds) at s, moving at |s_dot| in ``direction``.
 
     Along the path q(s): tau = M r s_dd + (M r' + V(q, r)) s_dot^2 + g, r = dq/ds
@@ -178,7 +178,7 @@ def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotPara
     sd2 = s_dot * s_dot
     s3, c3 = math.sin(q[2]), math.cos(q[2])
     best = math.inf
-    for model in _payload_models(p):
+    for model in _payload_models(p, payloads):
         m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
         rows = ((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))
         g = model.gravity(q[0], q[1], q[2])
@@ -196,8 +196,9 @@ def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotPara
 
 
 @lru_cache(maxsize=512)
-def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams) -> float:
-    return path_brake(prim, s_end, 0.0, xe0, direction, p)[0]
+def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams,
+               *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> float:
+    return path_brake(prim, s_end, 0.0, xe0, direction, p, payloads=payloads)[0]
 
 
 def stop_speed(a: float, room: float, h: float) -> float:
@@ -230,7 +231,8 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
-               s_dot_stick: float = 0.0) -> tuple[int, float, float]:
+               s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE
+               ) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
@@ -258,10 +260,10 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
-    a_rest, rates = path_brake(prim, s_prev, 0.0, xe0, direction, p)
-    a_rest = min(a_rest, _end_brake(prim, s_end, xe0, direction, p))
+    a_rest, rates = path_brake(prim, s_prev, 0.0, xe0, direction, p, payloads=payloads)
+    a_rest = min(a_rest, _end_brake(prim, s_end, xe0, direction, p, payloads=payloads))
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
-    a = min(a_rest, path_brake(prim, s_prev, v, xe0, direction, p)[0])
+    a = min(a_rest, path_brake(prim, s_prev, v, xe0, direction, p, payloads=payloads)[0])
     cap = min(stop_speed(a, room, h), measured_cap(q, rates, direction, a, h, p))
     stick_towards_end = s_dot_stick * direction > 0
     if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi

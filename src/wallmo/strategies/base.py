@@ -3,7 +3,7 @@ from __future__ import annotations
 
 from typing import ClassVar, NamedTuple, Sequence
 
-from ..params import RobotParams
+from ..params import PAYLOAD_RANGE, RobotParams
 from ..prediction import JACOBI_DELAY
 from ..primitives import Pose, Primitive
 from ..state import Stateful
@@ -14,7 +14,9 @@ class Inputs(NamedTuple):
 
     ``mode`` 0-3 (hold, move, slide, lift), ``alpha`` stick deflection [-1, 1],
     ``knob`` speed knob [0, 1]; ``q`` [rad, m, rad], ``qd`` [rad/s, m/s, rad/s],
-    ``tau`` applied drive efforts [N.m, N, N.m], ``sat`` the drives' saturation flags.
+    ``tau`` applied drive efforts [N.m, N, N.m], ``sat`` the drives' saturation flags;
+    ``payloads`` the payload interval [kg] the controller has identified from its
+    measurements so far (:mod:`wallmo.payload`; PAYLOAD_RANGE until then).
     """
 
     mode: int
@@ -24,6 +26,7 @@ class Inputs(NamedTuple):
     qd: Sequence[float]
     tau: Sequence[float]
     sat: Sequence[bool]
+    payloads: tuple[float, float] = PAYLOAD_RANGE
 
 
 class PathStep(NamedTuple):

@@ -35,7 +35,8 @@ class Robust(Strategy):
 
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
-        guard = dict(prim=prim, s_prev=s, xe0=xe0, h=h, q=u.q, p=self.p)
+        # the guard brakes within the efforts of the payloads the controller has identified
+        guard = dict(prim=prim, s_prev=s, xe0=xe0, h=h, q=u.q, p=self.p, payloads=u.payloads)
         # The workspace guard caps the joystick's demand, which the planner then follows
         # within the drives' efforts (cutting the planner's own speed would step the efforts).
         sd_dem = guard_path(lead=0, s=s + s_dot_stick * h, s_dot=s_dot_stick,

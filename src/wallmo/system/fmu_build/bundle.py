@@ -31,7 +31,7 @@ CORE_DIR = "_wallmo_core"
 #: joystick, the scenarios (the FMUs' defaults) and what these import.  The host-side
 #: modules (simulation, analysis, arrays, study, cli, system/) use numpy, fmpy and more.
 BUNDLED_CORE = ("params", "signals", "state", "kinematics", "dynamics", "drives", "plant", "primitives",
-                "pathspeed", "limits", "strategies", "prediction", "controller", "joystick", "operator", "scenarios")
+                "pathspeed", "limits", "payload", "strategies", "prediction", "controller", "joystick", "operator", "scenarios")
 #: The bundle's package file: the package's own __init__.py exports the host-side
 #: simulation (numpy), which no FMU runs.
 BUNDLE_INIT = (b'"""The WallMo core modules an FMU runs, bundled by build_fmus.py '
