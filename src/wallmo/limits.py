@@ -19,11 +19,18 @@ controller applies once per control period to its proposed path step:
   bound worse: motion back is always free.
 * :func:`guard_path` keeps s inside the segment and caps the path speed so
   that the reference can stop at its end with a deceleration the drives can
-  give (:func:`brake_rates`: :data:`BRAKE_SHARE` of the torque each drive has
-  left after gravity, worst payload), and so that each *measured* joint can
-  still stop short of its limit: an arm running ahead of its reference
-  brakes too.  A limited step is led by the guard (``lead = 0``), so the
-  paper's leader is never asked for the stick's speed past the boundary.
+  give (:func:`path_brake`: :data:`BRAKE_SHARE` of the effort each drive has
+  left after gravity and the velocity terms, at the worse end of the payload
+  interval ``payloads``), and so that each *measured* joint can still stop
+  short of its limit: an arm running ahead of its reference brakes too.  A
+  limited step is led by the guard (``lead = 0``), so the paper's leader is
+  never asked for the stick's speed past the boundary.
+* ``payloads`` [kg] is PAYLOAD_RANGE unless the caller knows better: the
+  robust strategy passes the interval the controller identified from the
+  drives' holding efforts at rest (:mod:`wallmo.payload`), so that a light
+  panel is braked as hard as its drives allow (at 40 kg, 40.6 m/s^2 along
+  the paper's Lift instead of the whole range's 19.9).  The safe workspace
+  itself (the segment) stays defined at the whole range's worse end.
 
 Mode 0 needs no guard of its own: it holds a pose latched from a measured,
 in-range state.  The operational-space correction only pulls the arm back

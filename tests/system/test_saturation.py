@@ -83,19 +83,41 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
     assert np.array_equal(cosim["lead"], ref["lead"])
 
 
-TIMED = [c for c in CASES if c.timed]
+#: The Lift-up cases compared with the safe bound, one per payload of study_cases.BOUND_PAYLOADS.
+BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
+#: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe).  The
+#: joint-limit guard brakes within the payload interval identified at rest, so it costs at most
+#: about one 1 ms sample beyond the safe optimum's own braking (robust without any guard:
+#: 1.159x at 40 kg, 1.133x at 60 kg); what is left is the acceleration phase.
+_ACCELERATION = ("the acceleration phase: the drives' in-step effort ripple (the effort sampled at the "
+                 "step's end, which the planner keeps within 0.985 of the limit, is the step's peak; "
+                 "at 40 kg joint 1 delivers 0.86 of its limit while 0.98 is sampled) and the first "
+                 "steps' identification ramp (docs/mechanisms.md)")
+LIFT_TIME_XFAIL = {
+    40.0: f"measured 1.174x: {_ACCELERATION}",
+    60.0: f"measured 1.139x: {_ACCELERATION}",
+    90.0: f"measured 1.104x (the guard does not act before 0.3 m): {_ACCELERATION}",
+    110.0: f"measured 1.092x (the guard does not act before 0.3 m): {_ACCELERATION}",
+    130.0: f"measured 1.085x (the guard does not act before 0.3 m): {_ACCELERATION}",
+}
 
 
-@pytest.mark.parametrize("case", TIMED, ids=[f"{c.name}-{c.payload:g}kg" for c in TIMED])
-def test_robust_lift_time_within_110_percent_of_the_time_optimal_bound(runs, bounds, case, request):
-    """t(y0 + 0.3 m) <= 1.10 t*, t* with the joystick's speed cap where it binds (40 kg, 3 m/s)."""
-    r = row(runs, bounds, case)
-    ratio = r["time_ratio_capped"]
-    if ratio > system_study.TIME_GOAL and case.payload < 130:
-        request.node.add_marker(pytest.mark.xfail(
-            strict=True, reason=f"measured {ratio:.3f}x: the drives' in-step effort ripple and the "
-                                "workspace guard (docs/results.md)"))
-    assert ratio <= system_study.TIME_GOAL
+@pytest.fixture(scope="module")
+def safe_bounds():
+    return system_study.time_optimal_bounds(study_cases.BOUND_PAYLOADS)
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=LIFT_TIME_XFAIL[c.payload]))
+                                  if c.payload in LIFT_TIME_XFAIL else c for c in BOUND_CASES],
+                         ids=[f"{c.payload:g}kg" for c in BOUND_CASES])
+def test_robust_lift_time_within_the_goal_against_the_safe_bound(built, safe_bounds, case):
+    """t(y0 + 0.3 m) <= TIME_GOAL (1.05) t*_safe at 4.32 m/s: the least time of a motion under the torque
+    limits that can still stop inside the joint-limit guard's segment (time_optimal.safe_lift_time_optimal)."""
+    b = safe_bounds[case.payload]
+    r = system_study.evaluate(case, run_fmpy(built["ssp"], case.primitive, "robust",
+                                             **case.params(b["free"])).data, b)
+    assert r["path_error_mm"] <= system_study.PATH_ERROR_STRETCH_MM and r["end_stop_s"] == 0
+    assert r["time_ratio_safe"] <= system_study.TIME_GOAL
 
 
 def test_robust_equals_nominal_when_no_drive_saturates(built):

@@ -24,7 +24,8 @@ class Robust(Strategy):
 
     name = "robust"
     rests_before_mode_change = True
-    STATE = (Field("planner", RobustPathSpeed),)
+    #: the planner, and the largest path speed the stick has asked for in this primitive
+    STATE = (Field("planner", RobustPathSpeed), Field("top"))
 
     def __init__(self, params: RobotParams, delay: int = JACOBI_DELAY):
         super().__init__(params, delay)
@@ -32,6 +33,7 @@ class Robust(Strategy):
 
     def reset(self) -> None:
         self.planner.reset()
+        self.top = 0.0
 
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
@@ -44,6 +46,10 @@ class Robust(Strategy):
         planner = self.planner
         sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h)
         sd = sd_dem if planner.free else s_dot + sdd * h
+        # Never faster than the stick has asked for: the planner's jerk limit lands on a steady
+        # stick's speed, but a stick released while the path still accelerates would be passed.
+        self.top = max(self.top, abs(s_dot_stick))
+        sd = min(max(sd, -self.top), self.top)
         lead = planner.lead
         # the demand is guarded already: this is the last resort, and lead stays the planner's
         s_new, sd = guard_path(lead=lead, s=s + sd * h, s_dot=sd, s_dot_stick=0.0, **guard)[1:]

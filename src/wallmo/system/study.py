@@ -20,8 +20,11 @@ import numpy as np
 
 from .. import analysis, scenarios, simulation
 from ..controller import STRATEGY_IDS
+from ..dynamics import arm_model
 from ..kinematics import forward
 from ..limits import BRAKE_SHARE, LOAD_MAX, MARGIN, path_brake, stop_speed
+from ..params import DEFAULT
+from ..payload import payload_interval
 from ..prediction import JACOBI_DELAY
 from ..primitives import LIFT
 from ..scenarios import LIFT_Q0
@@ -31,12 +34,12 @@ from .run import run_fmpy
 from .text import table_cell
 
 STRATEGY_NAMES = tuple(STRATEGY_IDS)
-#: Goals of the study: largest path error [mm] (goal, stretch), Lift time against the time-optimal
-#: bound (goal, stretch), leader switches in any one second.
+#: Goals of the study: largest path error [mm] (goal, stretch), Lift time against the safe
+#: time-optimal bound (goal, stretch), leader switches in any one second.
 PATH_ERROR_GOAL_MM = scenarios.POSITION_TOLERANCE * 1e3
 PATH_ERROR_STRETCH_MM = 0.5
-TIME_GOAL = 1.10
-TIME_STRETCH = 1.05
+TIME_GOAL = 1.05
+TIME_STRETCH = 1.02
 SWITCH_GOAL_PER_S = 5
 #: Payloads of the robustness grid [kg] and its extra speeds (Slide [rad/s], Move [m/s]).
 GRID_PAYLOADS = tuple(float(m) for m in range(40, 131, 5))
@@ -383,10 +386,11 @@ def _report_summary(rows, grid, bound_rows=None) -> list[str]:
         "* Lift time to y0 + 0.3 m, robust, against the time-optimal bound: "
         + ", ".join(f"{r['payload_kg']:g} kg at {r['s_max']:g} m/s: {r['time_ratio']:.3f}x"
                     for r in timed)
-        + f" (goal {TIME_GOAL}x, stretch {TIME_STRETCH}x)."
+        + "."
         + ("" if not bound_rows else " Against the safe bound (able to stop inside the joint-limit "
            "guard's segment) at " + f"{BOUND_SPEED:g} m/s: " + ", ".join(
-               f"{r['payload_kg']:g} kg: {r['time_ratio_safe']:.3f}x" for r in bound_rows) + "."),
+               f"{r['payload_kg']:g} kg: {r['time_ratio_safe']:.3f}x" for r in bound_rows)
+           + f" (goal {TIME_GOAL}x, stretch {TIME_STRETCH}x)."),
         f"* nominal: max path error {max(r['path_error_mm'] for r in _by(rows, strategy='nominal')):.3g} mm; "
         f"paper: {max(r['path_error_mm'] for r in _by(rows, strategy='paper')):.3g} mm, up to "
         f"{max(r['switches'] for r in _by(rows, strategy='paper'))} leader switches in a case.",
@@ -501,7 +505,9 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
 
     s_end = to.guard_segment_end()
     xe0 = tuple(forward(LIFT_Q0))
-    a_guard = min(path_brake(LIFT, s, 0.0, xe0, 1.0)[0] for s in np.linspace(0.0, s_end, 45))
+    a_full = min(path_brake(LIFT, s, 0.0, xe0, 1.0)[0] for s in np.linspace(0.0, s_end, 45))
+    light = payload_interval(LIFT_Q0, arm_model(DEFAULT.with_payload(40.0)).gravity(*LIFT_Q0))
+    a_guard = min(path_brake(LIFT, s, 0.0, xe0, 1.0, payloads=light)[0] for s in np.linspace(0.0, s_end, 45))
     cap_03 = stop_speed(a_guard, s_end - scenarios.LIFT_DISTANCE, scenarios.STEP)
     sd_40, a_40 = to.safe_motion_at(40.0, scenarios.LIFT_DISTANCE)
     table = [[r["payload_kg"], r["lift_time_s"] / r["time_ratio"], r["lift_time_s"] / r["time_ratio_safe"],
@@ -523,12 +529,13 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
                 "robust t/t*_safe", "path error [mm]", "end stop [s]"], table),
         "",
         "Only at the light payloads is the arm fast enough that it must start braking for q2's "
-        "range before 0.3 m; from 90 kg on the two bounds are equal. So the range itself explains "
-        "little of robust's gap at 40 kg. What does is how the guard brakes: it budgets "
-        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at the worse end of the "
-        "payload range (the controller does not know the payload), which along this path is "
-        f"{a_guard:.3g} m/s^2, and caps the path speed where stopping at that rate would overrun "
-        f"the segment: {cap_03:.3g} m/s at 0.3 m. The safe optimal motion at 40 kg brakes at up to "
+        "range before 0.3 m; from 90 kg on the two bounds are equal. The guard brakes within "
+        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at both ends of the payload "
+        "interval the controller identifies from its drives' holding efforts at rest before the "
+        "primitive (`wallmo.payload`; it is not told the payload). At 40 kg that interval is "
+        f"{light[0]:g}-{light[1]:g} kg and the budget along this path {a_guard:.3g} m/s^2 (the whole "
+        f"range's worse end, used until the payload is identified: {a_full:.3g} m/s^2), which caps "
+        f"the path speed at {cap_03:.3g} m/s at 0.3 m. The safe optimal motion at 40 kg brakes at up to "
         f"{a_40:.3g} m/s^2 and passes 0.3 m at {sd_40:.3g} m/s.",
         "",
     ]

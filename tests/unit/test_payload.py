@@ -1,0 +1,117 @@
+"""The payload interval identified online (wallmo.payload) and the guard's budget narrowed to it."""
+from __future__ import annotations
+
+import pytest
+
+from wallmo import limits, payload, scenarios, simulation
+from wallmo.controller import Controller, Inputs
+from wallmo.dynamics import arm_model
+from wallmo.kinematics import forward
+from wallmo.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.primitives import LIFT
+from wallmo.scenarios import LIFT_Q0
+from wallmo.study_cases import START
+
+H = 1e-3
+POSES = [LIFT_Q0, *START.values()]
+NOSAT = (False, False, False)
+REST = (0.0, 0.0, 0.0)
+
+
+def holding(q, m):
+    """The drives' efforts that hold joints q at rest with an m kg payload [N.m, N, N.m]."""
+    return arm_model(DEFAULT.with_payload(m)).gravity(*q)
+
+
+@pytest.mark.parametrize("q", POSES)
+@pytest.mark.parametrize("m", [40.0, 57.3, 90.0, 112.0, 130.0])
+def test_the_interval_holds_the_payload_and_is_narrow(q, m):
+    lo, hi = payload.payload_interval(q, holding(q, m))
+    assert PAYLOAD_RANGE[0] <= lo <= m <= hi <= PAYLOAD_RANGE[1]
+    assert hi - lo <= 14.0
+
+
+@pytest.mark.parametrize("m", [45.0, 90.0, 125.0])
+def test_efforts_off_by_the_tolerance_still_hold_the_payload(m):
+    q = LIFT_Q0
+    tau = holding(q, m)
+    for sign in (1.0, -1.0):
+        off = [t + sign * 0.99 * payload.EFFORT_TOL * tm for t, tm in zip(tau, DEFAULT.tau_max)]
+        lo, hi = payload.payload_interval(q, off)
+        assert lo <= m <= hi
+
+
+def test_efforts_no_payload_fits_give_no_interval():
+    assert payload.payload_interval(LIFT_Q0, REST) is None                      # nothing held
+    assert payload.payload_interval(LIFT_Q0, holding(LIFT_Q0, 250.0)) is None   # far too heavy
+
+
+def test_the_estimate_needs_two_samples_at_rest_and_falls_back_to_the_range():
+    est = payload.PayloadEstimate()
+    tau = holding(LIFT_Q0, 60.0)
+    est.observe(LIFT_Q0, REST, tau, NOSAT)
+    assert est.interval == PAYLOAD_RANGE                # one sample: could be a speed reversal
+    est.observe(LIFT_Q0, REST, tau, NOSAT)
+    assert est.interval[0] <= 60.0 <= est.interval[1] and est.interval != PAYLOAD_RANGE
+    est.observe(LIFT_Q0, (0.0, 0.05, 0.0), (0.0, 0.0, 0.0), NOSAT)   # moving: nothing learnt
+    assert est.interval[0] <= 60.0 <= est.interval[1]
+    for sat in (NOSAT, (True, False, False)):
+        est.observe(LIFT_Q0, REST, tau, sat)
+    assert est.interval[0] <= 60.0 <= est.interval[1]   # a saturated drive's effort is not its load
+    est.observe(LIFT_Q0, REST, REST, NOSAT)
+    est.observe(LIFT_Q0, REST, REST, NOSAT)             # at rest, but no payload fits
+    assert est.interval == PAYLOAD_RANGE
+    stop = (LIFT_Q0[0], DEFAULT.q_max[1], LIFT_Q0[2])    # held by the end stop, not the drive
+    for _ in range(3):
+        est.observe(stop, REST, holding(stop, 60.0), NOSAT)
+    assert est.interval == PAYLOAD_RANGE
+
+
+def test_the_estimate_is_saved_and_restored():
+    est = payload.PayloadEstimate()
+    for _ in range(2):
+        est.observe(LIFT_Q0, REST, holding(LIFT_Q0, 70.0), NOSAT)
+    other = payload.PayloadEstimate()
+    other.set_state(est.get_state())
+    assert other.interval == est.interval and other.resting
+
+
+@pytest.mark.parametrize("m", [40.0, 90.0, 130.0])
+def test_the_controller_identifies_the_payload_at_rest_before_the_lift(m):
+    """The controller is not told the payload; at rest before the primitive its measured
+    efforts give it, and the robust strategy's guard gets that interval."""
+    ctrl = Controller("robust", s_max=(1.5, 3.0, 3.0))
+    assert ctrl.payload.interval == PAYLOAD_RANGE
+    tau = holding(LIFT_Q0, m)
+    for k in range(3):
+        ctrl.step(k * H, H, Inputs(3, 0.0, 1.0, LIFT_Q0, REST, tau, NOSAT))
+    lo, hi = ctrl.payload.interval
+    assert lo <= m <= hi and hi - lo <= 10.0
+    ctrl.reset()
+    assert ctrl.payload.interval == PAYLOAD_RANGE
+
+
+def test_a_light_payload_brakes_harder_than_the_whole_range():
+    """The budget at the identified interval's ends is larger than at the range's worse end
+    (the old guard's), and no larger than the budget with the payload known exactly."""
+    xe0 = forward(LIFT_Q0)
+    s_lo, s_hi = limits.path_interval(LIFT, xe0)
+    for s in (0.1, 0.3, s_hi - 1e-3):
+        full = limits.path_brake(LIFT, s, 3.0, xe0, 1.0)[0]
+        light = limits.path_brake(LIFT, s, 3.0, xe0, 1.0, payloads=(40.0, 45.0))[0]
+        exact = limits.path_brake(LIFT, s, 3.0, xe0, 1.0, payloads=(40.0, 40.0))[0]
+        assert full * 1.5 < light <= exact
+        assert limits.path_brake(LIFT, s, 3.0, xe0, 1.0, payloads=PAYLOAD_RANGE)[0] == full
+
+
+def test_the_robust_lift_at_40_kg_is_faster_with_the_identified_payload():
+    """Lift up at 40 kg: the guard that brakes within the identified payload's efforts lets the
+    panel pass y0 + 0.3 m sooner than the old whole-range budget (measured 0.155 s against
+    0.165 s), with no end stop and the panel on its path."""
+    from wallmo import analysis
+
+    sc = scenarios.get("lift", payload=40.0, s_max=4.32, ramp=0.02, stop_time=0.18)
+    data = simulation.simulate_scenario(sc, "robust")
+    s = analysis.summary(data)
+    assert analysis.lift_time(data) <= 0.157
+    assert s["max_path_error_mm"] <= 0.5 and sum(s[f"end_stop_{i}_s"] for i in (1, 2, 3)) == 0
