@@ -245,7 +245,8 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
     ``q`` the measured joints.  ``s_dot_stick`` is the path speed the stick asks
     for when the strategy commands a leading joint at that speed (the paper's
-    law), else 0.  Returns the step unchanged when it is safe; otherwise lead
+    law), else 0.  ``payloads`` [kg] is the payload interval the braking budget
+    is taken at (its worse end).  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
