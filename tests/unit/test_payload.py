@@ -6,7 +6,7 @@ import pytest
 from wallmo import limits, payload, scenarios, simulation
 from wallmo.controller import Controller, Inputs
 from wallmo.dynamics import arm_model
-from wallmo.kinematics import forward
+from wallmo.kinematics import forward, inverse
 from wallmo.params import DEFAULT, PAYLOAD_RANGE
 from wallmo.primitives import LIFT
 from wallmo.scenarios import LIFT_Q0
@@ -115,3 +115,36 @@ def test_the_robust_lift_at_40_kg_is_faster_with_the_identified_payload():
     s = analysis.summary(data)
     assert analysis.lift_time(data) <= 0.157
     assert s["max_path_error_mm"] <= 0.5 and sum(s[f"end_stop_{i}_s"] for i in (1, 2, 3)) == 0
+
+
+def _guarded_lift_time(accel: float, payloads) -> float:
+    """Time [s] to 0.3 m up the paper's Lift of a reference that accelerates at ``accel``
+    [m/s^2] towards the stick's 4.32 m/s, passed through the guard as the robust strategy's
+    last resort is (the arm where the reference is): the guard's own cost, without the drives."""
+    xe0 = forward(LIFT_Q0)
+    s = sd = 0.0
+    for k in range(1000):
+        q = inverse(LIFT.pose(s, xe0), check_limits=False)
+        proposed = min(sd + accel * H, 4.32)
+        _, s_new, sd_new = limits.guard_path(LIFT, s_prev=s, lead=0, s=s + proposed * H, s_dot=proposed,
+                                             xe0=xe0, h=H, q=q, payloads=payloads)
+        if s_new >= scenarios.LIFT_DISTANCE:
+            return (k + (scenarios.LIFT_DISTANCE - s) / (s_new - s)) * H
+        s, sd = s_new, sd_new
+    raise AssertionError("the guarded reference never reached 0.3 m")
+
+
+@pytest.mark.parametrize("m", [40.0, 60.0])
+def test_the_guard_alone_costs_little_against_the_safe_bound(m):
+    """With the acceleration of the free optimum (the constant one that reaches 0.3 m at t*),
+    braking within the identified interval's efforts reaches 0.3 m within 1.02 t*_safe
+    (measured 1.011x at 40 kg, 1.003x at 60); the whole range's budget took 1.097x and 1.032x."""
+    from wallmo.system import time_optimal as to
+
+    free = to.lift_time_optimal(m, method="integration")
+    safe = to.safe_lift_time_optimal(m, method="integration")
+    interval = payload.payload_interval(LIFT_Q0, holding(LIFT_Q0, m))
+    accel = 2 * scenarios.LIFT_DISTANCE / free ** 2
+    assert _guarded_lift_time(accel, interval) <= 1.02 * safe
+    if m == 40.0:
+        assert _guarded_lift_time(accel, PAYLOAD_RANGE) > 1.05 * safe     # the old budget
