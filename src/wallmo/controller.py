@@ -122,7 +122,7 @@ class Controller(Stateful):
             self.s_dot = 0.0
             self.predictor.reset()
             return
-        self.payload.observe(u.q, u.qd, u.tau, u.sat)
+        self.payload.observe(u.q, u.qd, u.tau, u.sat, h)
         u = u._replace(payloads=self.payload.interval)
         if not self.compensate:
             self._law(h, u)

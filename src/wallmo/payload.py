@@ -8,18 +8,22 @@ drive whose load depends on m measures it:
     m = m_a + (tau_i - g_i(q; m_a)) / k_i,    k_i = dg_i/dm (q)
 
 With a measured effort trusted to EFFORT_TOL of the drive's limit, joint i
-admits the payloads with |tau_i - g_i(q; m)| <= EFFORT_TOL tau_max_i; the
-estimate is the intersection over the joints and ``PAYLOAD_RANGE``, rounded
-outwards to ROUND kg.  An empty intersection (the arm is not as the model
-says: held by an end stop, pushed, a wrong parameter) is no estimate.
+admits the payloads with |tau_i - g_i(q; m)| <= EFFORT_TOL tau_max_i + e_i,
+e_i a bound on the effort that accelerates a settling arm; the estimate is
+the intersection over the joints and ``PAYLOAD_RANGE``, rounded outwards to
+ROUND kg.  An empty intersection (the arm is not as the model says: held by
+an end stop, pushed, a wrong parameter) is no estimate.
 
 What is measured (:class:`PayloadEstimate`): a sample counts when every
-joint's measured speed is below QD_REST, in two consecutive samples, and no
-drive is at its limit or joint at an end stop; the residual dynamic effort
-(M qdd of a settling arm, friction k_f qd) is then within the tolerance.
-Until the first such sample, and after a sample that fits no payload, the
-interval is the whole ``PAYLOAD_RANGE``.  The latest sample at rest wins, so
-a new panel is learnt at the next rest.
+joint's measured speed is below QD_REST in it and in the sample before, no
+drive is at its limit and no joint at an end stop.  A slow speed does not
+mean no acceleration: an arm that has just stopped still rings in its drive
+modes (measured: 25 N.m on joint 1 at 2e-4 rad/s).  So e_i is INERTIA_SLACK
+times the effort |M(q)| |qdd| of the largest speed change per step over the
+last two steps, with the inertia of the heavier end of the range.  Until the
+first such sample, and after a sample that fits no payload, the interval is
+the whole ``PAYLOAD_RANGE``.  The latest sample at rest wins, so a new
+panel is learnt at the next rest.
 
 Units: q [rad, m, rad], qd [rad/s, m/s, rad/s], tau [N.m, N, N.m], m [kg].
 """
@@ -38,15 +42,20 @@ EFFORT_TOL = 0.02
 QD_REST = 1e-4
 #: The interval's ends are rounded outwards to this [kg].
 ROUND = 1.0
+#: Factor on the inertial effort bound of a settling arm (the measured speed change per step
+#: samples an acceleration that rings between the samples).
+INERTIA_SLACK = 2.0
 #: A joint whose gravity load changes by less than this share of its limit over
 #: PAYLOAD_RANGE tells nothing about the payload (e.g. joint 3 with a vertical panel).
 SENSITIVITY_MIN = 0.02
 
 
 def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = DEFAULT,
-                     tol: float = EFFORT_TOL) -> tuple[float, float] | None:
+                     tol: float = EFFORT_TOL, slack: Sequence[float] = (0.0, 0.0, 0.0)
+                     ) -> tuple[float, float] | None:
     """(m_lo, m_hi) [kg] inside PAYLOAD_RANGE with which efforts ``tau`` hold joints ``q`` at
-    rest, each drive within ``tol`` of its limit; None when no payload fits."""
+    rest, each drive within ``tol`` of its limit plus ``slack`` [N.m, N, N.m]; None when no
+    payload fits."""
     m_a, m_b = PAYLOAD_RANGE
     ga = arm_model(p.with_payload(m_a)).gravity(q[0], q[1], q[2])
     gb = arm_model(p.with_payload(m_b)).gravity(q[0], q[1], q[2])
@@ -56,12 +65,25 @@ def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = 
         if abs(span) < SENSITIVITY_MIN * p.tau_max[i]:
             continue
         k = span / (m_b - m_a)                      # effort per kg
-        ends = ((tau[i] - ga[i] - tol * p.tau_max[i]) / k + m_a,
-                (tau[i] - ga[i] + tol * p.tau_max[i]) / k + m_a)
+        band = tol * p.tau_max[i] + slack[i]
+        ends = ((tau[i] - ga[i] - band) / k + m_a, (tau[i] - ga[i] + band) / k + m_a)
         lo, hi = max(lo, min(ends)), min(hi, max(ends))
     if lo > hi:
         return None
     return (max(m_a, math.floor(lo / ROUND) * ROUND), min(m_b, math.ceil(hi / ROUND) * ROUND))
+
+
+def inertial_slack(q: Sequence[float], dqd: Sequence[float], h: float,
+                   p: RobotParams = DEFAULT) -> tuple[float, float, float]:
+    """INERTIA_SLACK |M(q)| |dqd| / h [N.m, N, N.m]: a bound on the effort that accelerates the arm
+    by the speed change ``dqd`` per step h, with the larger inertia of the range's two ends."""
+    s3, c3 = math.sin(q[2]), math.cos(q[2])
+    rows = []
+    for m in PAYLOAD_RANGE:
+        m11, m12, m13, m22, m23, m33 = arm_model(p.with_payload(m)).mass(q[1], s3, c3)
+        rows.append(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33)))
+    return tuple(INERTIA_SLACK * sum(max(abs(r[i][j]) for r in rows) * abs(dqd[j]) for j in range(3)) / h
+                 for i in range(3))
 
 
 def at_rest(qd: Sequence[float]) -> bool:
@@ -75,8 +97,9 @@ class PayloadEstimate(Stateful):
     ``interval`` is PAYLOAD_RANGE until the arm has been measured at rest.
     """
 
-    #: the interval, whether the last sample was at rest
-    STATE = (Field("interval", float, 2), Field("resting", bool))
+    #: the interval, whether the last sample was at rest, its speeds and their change from the one before
+    STATE = (Field("interval", float, 2), Field("resting", bool), Field("qd", float, 3),
+             Field("dqd", float, 3))
 
     def __init__(self, params: RobotParams = DEFAULT):
         self.p = params
@@ -85,15 +108,21 @@ class PayloadEstimate(Stateful):
     def reset(self) -> None:
         self.interval = PAYLOAD_RANGE
         self.resting = False
+        self.qd = self.dqd = (0.0, 0.0, 0.0)
 
     def observe(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float],
-                sat: Sequence[bool]) -> None:
-        """One sample of the measured joints, speeds, efforts and saturation flags."""
+                sat: Sequence[bool], h: float) -> None:
+        """One sample of the measured joints, speeds, efforts and saturation flags, h [s] after
+        the one before."""
         p = self.p
         # a joint on an end stop is held by the stop, not by its drive
         free = all(p.q_min[i] < q[i] < p.q_max[i] for i in range(3))
         rest = at_rest(qd) and not any(sat) and free
+        dqd = tuple(qd[i] - self.qd[i] for i in range(3))
         if rest and self.resting:
-            found = payload_interval(q, tau, self.p)
+            worst = tuple(max(abs(a), abs(b)) for a, b in zip(dqd, self.dqd))
+            found = payload_interval(q, tau, p, slack=inertial_slack(q, worst, h, p))
             self.interval = PAYLOAD_RANGE if found is None else found
         self.resting = rest
+        self.qd = tuple(float(v) for v in qd)
+        self.dqd = dqd

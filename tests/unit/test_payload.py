@@ -49,28 +49,28 @@ def test_efforts_no_payload_fits_give_no_interval():
 def test_the_estimate_needs_two_samples_at_rest_and_falls_back_to_the_range():
     est = payload.PayloadEstimate()
     tau = holding(LIFT_Q0, 60.0)
-    est.observe(LIFT_Q0, REST, tau, NOSAT)
+    est.observe(LIFT_Q0, REST, tau, NOSAT, H)
     assert est.interval == PAYLOAD_RANGE                # one sample: could be a speed reversal
-    est.observe(LIFT_Q0, REST, tau, NOSAT)
+    est.observe(LIFT_Q0, REST, tau, NOSAT, H)
     assert est.interval[0] <= 60.0 <= est.interval[1] and est.interval != PAYLOAD_RANGE
-    est.observe(LIFT_Q0, (0.0, 0.05, 0.0), (0.0, 0.0, 0.0), NOSAT)   # moving: nothing learnt
+    est.observe(LIFT_Q0, (0.0, 0.05, 0.0), (0.0, 0.0, 0.0), NOSAT, H)   # moving: nothing learnt
     assert est.interval[0] <= 60.0 <= est.interval[1]
     for sat in (NOSAT, (True, False, False)):
-        est.observe(LIFT_Q0, REST, tau, sat)
+        est.observe(LIFT_Q0, REST, tau, sat, H)
     assert est.interval[0] <= 60.0 <= est.interval[1]   # a saturated drive's effort is not its load
-    est.observe(LIFT_Q0, REST, REST, NOSAT)
-    est.observe(LIFT_Q0, REST, REST, NOSAT)             # at rest, but no payload fits
+    est.observe(LIFT_Q0, REST, REST, NOSAT, H)
+    est.observe(LIFT_Q0, REST, REST, NOSAT, H)             # at rest, but no payload fits
     assert est.interval == PAYLOAD_RANGE
     stop = (LIFT_Q0[0], DEFAULT.q_max[1], LIFT_Q0[2])    # held by the end stop, not the drive
     for _ in range(3):
-        est.observe(stop, REST, holding(stop, 60.0), NOSAT)
+        est.observe(stop, REST, holding(stop, 60.0), NOSAT, H)
     assert est.interval == PAYLOAD_RANGE
 
 
 def test_the_estimate_is_saved_and_restored():
     est = payload.PayloadEstimate()
     for _ in range(2):
-        est.observe(LIFT_Q0, REST, holding(LIFT_Q0, 70.0), NOSAT)
+        est.observe(LIFT_Q0, REST, holding(LIFT_Q0, 70.0), NOSAT, H)
     other = payload.PayloadEstimate()
     other.set_state(est.get_state())
     assert other.interval == est.interval and other.resting
@@ -84,7 +84,7 @@ def test_the_controller_identifies_the_payload_at_rest_before_the_lift(m):
     assert ctrl.payload.interval == PAYLOAD_RANGE
     tau = holding(LIFT_Q0, m)
     for k in range(3):
-        ctrl.step(k * H, H, Inputs(3, 0.0, 1.0, LIFT_Q0, REST, tau, NOSAT))
+        ctrl.step(k * H, H, Inputs(3, 0.0, 1.0, LIFT_Q0, REST, tau, NOSAT, H))
     lo, hi = ctrl.payload.interval
     assert lo <= m <= hi and hi - lo <= 10.0
     ctrl.reset()
@@ -148,3 +148,28 @@ def test_the_guard_alone_costs_little_against_the_safe_bound(m):
     assert _guarded_lift_time(accel, interval) <= 1.02 * safe
     if m == 40.0:
         assert _guarded_lift_time(accel, PAYLOAD_RANGE) > 1.05 * safe     # the old budget
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_sessions_never_narrow_past_the_payload(seed):
+    """Random operator sessions (strokes, reversals, pauses, mode changes; tests/profiles.py)
+    on the core simulation: every interval the robust controller holds contains the payload,
+    and it is narrowed from the first rests on."""
+    import random
+
+    from ..profiles import random_scenario
+
+    rng = random.Random(seed)
+    m = rng.uniform(*PAYLOAD_RANGE)
+    sc = random_scenario(rng, 1.5, m)
+    seen = []
+    original = payload.PayloadEstimate.observe
+
+    def observe(self, *args):
+        original(self, *args)
+        seen.append(self.interval)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(payload.PayloadEstimate, "observe", observe)
+        simulation.simulate_scenario(sc, "robust")
+    assert all(lo <= m <= hi for lo, hi in seen), (m, sorted(set(seen)))
+    assert seen[1] != PAYLOAD_RANGE
