@@ -30,6 +30,7 @@ Units: q [rad, m, rad], qd [rad/s, m/s, rad/s], tau [N.m, N, N.m], m [kg].
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Sequence
 
 from .dynamics import arm_model
@@ -50,6 +51,12 @@ INERTIA_SLACK = 2.0
 SENSITIVITY_MIN = 0.02
 
 
+@lru_cache(maxsize=16)
+def _end_models(p: RobotParams):
+    """arm_model of ``p`` at both ends of PAYLOAD_RANGE."""
+    return tuple(arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+
+
 def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = DEFAULT,
                      tol: float = EFFORT_TOL, slack: Sequence[float] = (0.0, 0.0, 0.0)
                      ) -> tuple[float, float] | None:
@@ -57,8 +64,7 @@ def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = 
     rest, each drive within ``tol`` of its limit plus ``slack`` [N.m, N, N.m]; None when no
     payload fits."""
     m_a, m_b = PAYLOAD_RANGE
-    ga = arm_model(p.with_payload(m_a)).gravity(q[0], q[1], q[2])
-    gb = arm_model(p.with_payload(m_b)).gravity(q[0], q[1], q[2])
+    ga, gb = (model.gravity(q[0], q[1], q[2]) for model in _end_models(p))
     lo, hi = m_a, m_b
     for i in range(3):
         span = gb[i] - ga[i]
@@ -79,8 +85,8 @@ def inertial_slack(q: Sequence[float], dqd: Sequence[float], h: float,
     by the speed change ``dqd`` per step h, with the larger inertia of the range's two ends."""
     s3, c3 = math.sin(q[2]), math.cos(q[2])
     rows = []
-    for m in PAYLOAD_RANGE:
-        m11, m12, m13, m22, m23, m33 = arm_model(p.with_payload(m)).mass(q[1], s3, c3)
+    for model in _end_models(p):
+        m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
         rows.append(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33)))
     return tuple(INERTIA_SLACK * sum(max(abs(r[i][j]) for r in rows) * abs(dqd[j]) for j in range(3)) / h
                  for i in range(3))
