@@ -91,7 +91,7 @@ BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for 
 #: 1.159x at 40 kg, 1.133x at 60 kg); what is left is the acceleration phase.
 _ACCELERATION = ("the acceleration phase: the drives' in-step effort ripple (the effort sampled at the "
                  "step's end, which the planner keeps within 0.985 of the limit, is the step's peak; "
-                 "at 40 kg joint 1 delivers 0.86 of its limit while 0.98 is sampled) and the first "
+                 "at 40 kg joint 1 delivers 0.877 of its limit on average while 0.970 is sampled) and the first "
                  "steps' identification ramp (docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
     40.0: f"measured 1.174x: {_ACCELERATION}",
