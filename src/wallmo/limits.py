@@ -59,9 +59,9 @@ BOUNDARY_TOL = 1e-9
 
 
 @lru_cache(maxsize=16)
-def _payload_models(p: RobotParams):
-    """arm_model of ``p`` at both ends of the payload range."""
-    return tuple(arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+def _payload_models(p: RobotParams, payloads: tuple[float, float] = PAYLOAD_RANGE):
+    """arm_model of ``p`` at both ends of the payload interval ``payloads`` [kg]."""
+    return tuple(arm_model(p.with_payload(m)) for m in payloads)
 
 
 def gravity_load(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, float, float]:
@@ -155,49 +155,118 @@ def path_interval(prim, xe0: tuple, p: RobotParams = DEFAULT) -> tuple[float, fl
     return ends[0], ends[1]
 
 
-def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT
-               ) -> tuple[float, tuple]:
+#: Half-width of the central difference that gives d^2q/ds^2 along the path [m or rad].
+_EPS = 1e-6
+
+
+def _brake_terms(prim, s: float, xe0, p: RobotParams, models) -> tuple[tuple, tuple | None]:
+    """(dq/ds, the braking terms) at s: per payload model and drive, (M r, M r' + V(q, r), g,
+    effort limit) of path_brake's budget; the terms are None where the path is unreachable.
+
+    The speed and the direction only scale and sign these, so one evaluation serves every
+    speed and direction asked at s.
+    """
+    q = _joints(prim, s, xe0, p)
+    if q is None:
+        return (0.0, 0.0, 0.0), None
+    r = solve_jacobian(q, prim.tangent(s, xe0, p), p)
+    qa, qb = _joints(prim, s - _EPS, xe0, p), _joints(prim, s + _EPS, xe0, p)
+    if qa is None or qb is None:
+        return r, None
+    ra = solve_jacobian(qa, prim.tangent(s - _EPS, xe0, p), p)
+    rb = solve_jacobian(qb, prim.tangent(s + _EPS, xe0, p), p)
+    two_eps = 2 * _EPS
+    r0, r1, r2 = r
+    d0, d1, d2 = (rb[0] - ra[0]) / two_eps, (rb[1] - ra[1]) / two_eps, (rb[2] - ra[2]) / two_eps
+    q0, q1, q2 = q
+    s3, c3 = math.sin(q2), math.cos(q2)
+    tau_max = p.tau_max
+    terms = []
+    for model in models:
+        m11, m12, m13, m22, m23, m33 = model.mass(q1, s3, c3)
+        g = model.gravity(q0, q1, q2)
+        vg = model.bias(q0, q1, q2, s3, c3, r0, r1, r2, False)   # V(q, r) + g
+        # the sums start at 0.0 as sum() does, so that every bit (the sign of a zero too) is the
+        # plain formula's
+        for i, (a, b, c) in enumerate(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))):
+            mr = 0.0 + a * r0 + b * r1 + c * r2
+            mdr = 0.0 + a * d0 + b * d1 + c * d2
+            terms.append((mr, mdr + vg[i] - g[i], g[i], tau_max[i]))
+    return r, tuple(terms)
+
+
+def _brake(terms, sd2: float, direction: float) -> float:
+    """path_brake's deceleration from its terms at s_dot^2 = sd2, braking in ``direction``."""
+    best = math.inf
+    for mr, a_v, g, tau_max in terms:
+        k = -direction * mr                     # effort per unit of braking
+        if abs(k) < 1e-12:
+            continue
+        e = a_v * sd2 + g                       # effort at zero path acceleration
+        left = tau_max - (e if k > 0 else -e)
+        best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
+    return best
+
+
+def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT,
+               *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple[float, tuple]:
     """(deceleration of s the drives can give [per s^2], dq/ds) at s, moving at |s_dot| in ``direction``.
 
     Along the path q(s): tau = M r s_dd + (M r' + V(q, r)) s_dot^2 + g, r = dq/ds
     (friction, which helps braking, is left out).  Braking is s_dd = -direction a;
     each drive may spend BRAKE_SHARE of the effort it has left after the
-    velocity and gravity terms, at either end of the payload range.
+    velocity and gravity terms, at either end of ``payloads`` [kg].
     """
-    q = _joints(prim, s, xe0, p)
-    if q is None:
-        return 0.0, (0.0, 0.0, 0.0)
-    r = solve_jacobian(q, prim.tangent(s, xe0, p), p)
-    eps = 1e-6
-    qa, qb = _joints(prim, s - eps, xe0, p), _joints(prim, s + eps, xe0, p)
-    if qa is None or qb is None:
+    r, terms = _brake_terms(prim, s, xe0, p, _payload_models(p, tuple(payloads)))
+    if terms is None:
         return 0.0, r
-    ra = solve_jacobian(qa, prim.tangent(s - eps, xe0, p), p)
-    rb = solve_jacobian(qb, prim.tangent(s + eps, xe0, p), p)
-    dr = tuple((rb[i] - ra[i]) / (2 * eps) for i in range(3))
-    sd2 = s_dot * s_dot
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
-    best = math.inf
-    for model in _payload_models(p):
-        m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
-        rows = ((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))
-        g = model.gravity(q[0], q[1], q[2])
-        vg = model.bias(q[0], q[1], q[2], s3, c3, r[0], r[1], r[2], False)   # V(q, r) + g
-        for i in range(3):
-            mr = sum(rows[i][j] * r[j] for j in range(3))
-            mdr = sum(rows[i][j] * dr[j] for j in range(3))
-            k = -direction * mr                     # effort per unit of braking
-            if abs(k) < 1e-12:
-                continue
-            e = (mdr + vg[i] - g[i]) * sd2 + g[i]   # effort at zero path acceleration
-            left = p.tau_max[i] - (e if k > 0 else -e)
-            best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
-    return best, r
+    return _brake(terms, s_dot * s_dot, direction), r
 
 
 @lru_cache(maxsize=512)
-def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams) -> float:
-    return path_brake(prim, s_end, 0.0, xe0, direction, p)[0]
+def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams,
+               payloads: tuple[float, float] = PAYLOAD_RANGE) -> float:
+    return path_brake(prim, s_end, 0.0, xe0, direction, p, payloads=payloads)[0]
+
+
+class _GuardedPrimitive:
+    """What the guard needs of one primitive from one start pose, kept while it runs: the
+    segment, the deceleration at its ends, and the braking terms at the last s asked for
+    (the robust strategy guards twice from the same s in a period)."""
+
+    __slots__ = ("prim", "xe0", "p", "payloads", "models", "s_lo", "s_hi", "end_brake",
+                 "s_last", "terms_last")
+
+    def __init__(self, prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]):
+        self.prim, self.xe0, self.p, self.payloads = prim, xe0, p, payloads
+        self.models = _payload_models(p, payloads)
+        self.s_lo, self.s_hi = path_interval(prim, xe0, p)
+        self.end_brake = {d: _end_brake(prim, self.s_hi if d > 0 else self.s_lo, xe0, d, p, payloads)
+                          for d in (-1.0, 1.0)}
+        self.s_last = None
+        self.terms_last = None
+
+    def terms(self, s: float):
+        """(dq/ds, braking terms) at s (see _brake_terms)."""
+        if s != self.s_last or self.s_last is None:
+            self.terms_last = _brake_terms(self.prim, s, self.xe0, self.p, self.models)
+            self.s_last = s
+        return self.terms_last
+
+
+#: The guarded primitives by (primitive, start pose, parameters, payloads); a few at a time.
+_GUARDED: dict[tuple, _GuardedPrimitive] = {}
+_GUARDED_MAX = 64
+
+
+def _guarded(prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]) -> _GuardedPrimitive:
+    key = (prim, xe0, p, payloads)
+    g = _GUARDED.get(key)
+    if g is None:
+        if len(_GUARDED) >= _GUARDED_MAX:
+            _GUARDED.clear()
+        g = _GUARDED[key] = _GuardedPrimitive(prim, xe0, p, payloads)
+    return g
 
 
 def stop_speed(a: float, room: float, h: float) -> float:
@@ -230,13 +299,15 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
-               s_dot_stick: float = 0.0) -> tuple[int, float, float]:
+               s_dot_stick: float = 0.0,
+               payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
     ``q`` the measured joints.  ``s_dot_stick`` is the path speed the stick asks
     for when the strategy commands a leading joint at that speed (the paper's
-    law), else 0.  Returns the step unchanged when it is safe; otherwise lead
+    law), else 0.  ``payloads`` [kg] is the payload interval whose ends the braking
+    budget is taken at.  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
@@ -251,17 +322,19 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     direction = 1.0 if (ds if ds != 0.0 else asked) > 0 else -1.0
     if asked * direction < 0:
         asked = ds / h
-    xe0 = tuple(float(v) for v in xe0)
-    s_lo, s_hi = path_interval(prim, xe0, p)
+    guarded = _guarded(prim, (float(xe0[0]), float(xe0[1]), float(xe0[2])), p,
+                       (float(payloads[0]), float(payloads[1])))
+    s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
-    a_rest, rates = path_brake(prim, s_prev, 0.0, xe0, direction, p)
-    a_rest = min(a_rest, _end_brake(prim, s_end, xe0, direction, p))
+    rates, terms = guarded.terms(s_prev)
+    a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction)
+    a_rest = min(a_rest, guarded.end_brake[direction])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
-    a = min(a_rest, path_brake(prim, s_prev, v, xe0, direction, p)[0])
+    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction))
     cap = min(stop_speed(a, room, h), measured_cap(q, rates, direction, a, h, p))
     stick_towards_end = s_dot_stick * direction > 0
     if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi
