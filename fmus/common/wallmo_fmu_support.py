@@ -15,8 +15,8 @@ Each slave imports it with one plain line,
   already imported module's namespace (whose unzip folder may be gone by then): a
   plain import is served from sys.modules, so that is harmless.
 
-Besides the helpers (Var, declare, load_core, range_error, first_error, failure,
-step_error, log_error) this holds the FMI glue the slaves share: WallMoSlave
+Besides the helpers (Var, declare, load_core, range_error, first_error, range_checks,
+checked_error, failure, step_error, log_error) this holds the FMI glue the slaves share: WallMoSlave
 (parameter check at exit_initialization_mode, input and step checks in
 do_step) and CoreStateSlave (FMU state get/set of a core object).
 """
@@ -143,6 +143,35 @@ def first_error(slave: Fmi2Slave, variables: tuple[Var, ...], causality: str) ->
     return None
 
 
+#: Largest finite double: a range check against it refuses +-inf and NaN as well.
+_FINITE_MAX = sys.float_info.max
+
+
+def range_checks(variables: tuple[Var, ...], causality: str) -> tuple[tuple[str, float, float, Var], ...]:
+    """(name, lo, hi, var) of each Real or Integer variable of ``causality``, in table order:
+    a value passes range_error exactly when ``lo <= value <= hi`` (an open end is the largest
+    finite double, so NaN and +-inf fail too).  Boolean and String variables have no range."""
+    out = []
+    for v in variables:
+        if v.causality == causality and v.type in ("Real", "Integer"):
+            lo = -_FINITE_MAX if v.min is None or not math.isfinite(v.min) else v.min
+            hi = _FINITE_MAX if v.max is None or not math.isfinite(v.max) else v.max
+            out.append((v.name, lo, hi, v))
+    return tuple(out)
+
+
+def checked_error(slave: Fmi2Slave, checks: tuple[tuple[str, float, float, Var], ...]) -> Optional[str]:
+    """first_error over the precomputed ``checks`` of :func:`range_checks` (the same message):
+    the one comparison per variable of a do_step's inputs."""
+    for name, lo, hi, v in checks:
+        value = getattr(slave, name)
+        if not lo <= value <= hi:
+            msg = range_error(v, value)
+            if msg:
+                return msg
+    return None
+
+
 def failure(e: Exception) -> str:
     """Log text of an exception caught in an FMI call (slaves never let one escape:
     pythonfmu 0.7.0 turns it into fmi2Fatal and then frees its Python objects twice in
@@ -250,6 +279,8 @@ class WallMoSlave(Fmi2Slave, metaclass=SlaveClass):
         self._vars: tuple[Var, ...] = variables(self._core)
         self._model = None
         self._failed: Optional[str] = None
+        #: do_step's input checks, made once (the variable table is fixed)
+        self._input_checks = range_checks(self._vars, "input")
 
     def _declare(self) -> None:
         """Publish the default core object's outputs (the start values) and register the variables."""
@@ -273,7 +304,7 @@ class WallMoSlave(Fmi2Slave, metaclass=SlaveClass):
         elif self._model is None:
             msg = "do_step called before exit_initialization_mode"
         else:
-            msg = first_error(self, self._vars, "input") or step_error(current_time, step_size)
+            msg = checked_error(self, self._input_checks) or step_error(current_time, step_size)
         if msg is None:
             try:
                 self._advance(current_time, step_size)

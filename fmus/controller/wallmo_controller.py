@@ -65,6 +65,7 @@ class WallMoController(CoreStateSlave):
 
     def __init__(self, **kwargs):
         super().__init__(FMU_TAG, variables, **kwargs)
+        self._inputs = self._core.controller.Inputs   # (mode, alpha, knob, q, qd, tau, sat)
         install = self._core.scenarios.get("install")
         self.strategy = 0
         self.s_max_move, self.s_max_slide, self.s_max_lift = (float(v) for v in install.s_max)
@@ -87,16 +88,16 @@ class WallMoController(CoreStateSlave):
 
     def _publish(self, ctrl) -> None:
         """Copy the controller's outputs to the output attributes."""
-        self.qd_ref1, self.qd_ref2, self.qd_ref3 = (float(v) for v in ctrl.qd_ref)
+        qd_ref = ctrl.qd_ref
+        self.qd_ref1, self.qd_ref2, self.qd_ref3 = float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2])
         self.s, self.s_dot = float(ctrl.s), float(ctrl.s_dot)
         self.x_ref, self.y_ref, self.theta_ref = float(ctrl.x_ref), float(ctrl.y_ref), float(ctrl.theta_ref)
         self.lead = int(ctrl.lead)
 
     def _advance(self, current_time: float, step_size: float) -> None:
-        u = self._core.controller.Inputs(
-            mode=int(self.mode), alpha=self.alpha, knob=self.knob, q=(self.q1, self.q2, self.q3),
-            qd=(self.qd1, self.qd2, self.qd3), tau=(self.tau1, self.tau2, self.tau3),
-            sat=(self.sat1, self.sat2, self.sat3))
+        u = self._inputs(int(self.mode), self.alpha, self.knob, (self.q1, self.q2, self.q3),
+                         (self.qd1, self.qd2, self.qd3), (self.tau1, self.tau2, self.tau3),
+                         (self.sat1, self.sat2, self.sat3))
         self._model.step(current_time, step_size, u)
         self._publish(self._model)
 

@@ -83,12 +83,13 @@ class WallMoPlant(CoreStateSlave):
 
     def _publish(self, plant) -> None:
         """Copy the plant's state to the output attributes."""
-        self.q1, self.q2, self.q3 = (float(v) for v in plant.q)
-        self.qd1, self.qd2, self.qd3 = (float(v) for v in plant.qd)
-        self.tau1, self.tau2, self.tau3 = (float(v) for v in plant.tau)
-        self.sat1, self.sat2, self.sat3 = (bool(v) for v in plant.sat)
-        self.stop1, self.stop2, self.stop3 = (bool(v) for v in plant.stop)
-        self.x, self.y, self.theta = (float(v) for v in plant.pose)
+        q, qd, tau, sat, stop, pose = plant.q, plant.qd, plant.tau, plant.sat, plant.stop, plant.pose
+        self.q1, self.q2, self.q3 = float(q[0]), float(q[1]), float(q[2])
+        self.qd1, self.qd2, self.qd3 = float(qd[0]), float(qd[1]), float(qd[2])
+        self.tau1, self.tau2, self.tau3 = float(tau[0]), float(tau[1]), float(tau[2])
+        self.sat1, self.sat2, self.sat3 = bool(sat[0]), bool(sat[1]), bool(sat[2])   # signs -1, 0, 1
+        self.stop1, self.stop2, self.stop3 = bool(stop[0]), bool(stop[1]), bool(stop[2])
+        self.x, self.y, self.theta = float(pose[0]), float(pose[1]), float(pose[2])
 
     def _advance(self, current_time: float, step_size: float) -> None:
         self._model.step((self.qd_ref1, self.qd_ref2, self.qd_ref3), step_size)
