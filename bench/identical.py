@@ -10,7 +10,7 @@ The cases: every study case (:func:`wallmo.study_cases.cases`, its Lift-up lengt
 time-optimal bound as the study takes it) and every step-study case, each with every strategy,
 run by the core's numpy simulation; every scenario with every strategy on the SSP under fmpy;
 and sweep-like SSP runs (a payload, a step or h_int given, so the joystick's profile question
-arises).  Each result is saved as ``.npy`` and compared field by field with ``np.array_equal``
+arises; run as a sweep's worker runs them where the checkout can).  Each result is saved as ``.npy`` and compared field by field with ``np.array_equal``
 (NaN equal to NaN, so only a changed bit pattern of a number differs).  ``--checkout`` runs this
 same file with that checkout's ``src`` first on the path, so the code of the other checkout makes
 the results (its own FMUs are built into its ``build/``).
@@ -20,6 +20,7 @@ Exit status: 0 identical, 1 a case or a column differs or is missing.
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import subprocess
 import sys
@@ -72,13 +73,20 @@ def record(out: Path, quick: bool = False) -> int:
             np.save(out / "core" / f"scenario_{scenario}_{strategy}.npy", simulate(scenario, strategy))
             n += 1
     ssp = ensure_built()["ssp"]
-    runs = [(sc, st, {}) for sc in BUILDERS for st in STRATEGY_NAMES] + list(SWEEP_RUNS)
-    for scenario, strategy, params in runs[:4] if quick else runs:
+    # the sweep-like runs as a sweep's worker runs them, where the checkout has that set-up
+    worker = {"setup": "worker"} if "setup" in inspect.signature(run_fmpy).parameters else {}
+    runs = ([(sc, st, {}, {}) for sc in BUILDERS for st in STRATEGY_NAMES]
+            + [(sc, st, params, worker) for sc, st, params in SWEEP_RUNS])
+    for scenario, strategy, params, how in runs[:4] if quick else runs:
         tag = "_".join(f"{k}{v:g}" for k, v in params.items())
         name = f"{scenario}_{strategy}" + (f"_{tag}" if tag else "")
-        np.save(out / "ssp" / f"{name}.npy", run_fmpy(ssp, scenario, strategy, **params).data)
+        np.save(out / "ssp" / f"{name}.npy", run_fmpy(ssp, scenario, strategy, **params, **how).data)
         print(f"  ssp {name}", flush=True)
         n += 1
+    if worker:
+        from wallmo.system.run import clear_worker_cache
+
+        clear_worker_cache()            # the process ends with os._exit (see main)
     print(f"{n} results written", flush=True)
     return n
 

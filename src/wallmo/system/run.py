@@ -38,7 +38,7 @@ from ..joystick import Profile
 from ..signals import FIELDS, UNITS
 from ..simulation import DTYPE
 from . import substitute
-from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, scenario_values
+from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, plays_builtin_profile, scenario_values
 
 #: Source connector of every result field: (component, variable).
 SOURCES: dict[str, tuple[str, str]] = {
@@ -114,9 +114,16 @@ def parameter_values(scenario: str, strategy: str | int, **params: Any) -> dict[
     return values
 
 
-def needs_embedded_profile(scenario: str, params: dict[str, Any]) -> bool:
-    """Whether the joystick FMU must play a profile other than its built-in one."""
-    return scenario not in scenarios.SCENARIO_IDS.values() or bool(params)
+def needs_embedded_profile(scenario: str, params: dict[str, Any], sc: scenarios.Scenario | None = None
+                           ) -> bool:
+    """Whether the joystick FMU must play a profile other than its built-in one: a profile CSV
+    is given, the scenario is not built in, or its parameters change the stick (Scenario
+    ``sc``; without it, any parameter counts as a change)."""
+    if params.get("profile") is not None or scenario not in scenarios.SCENARIO_IDS.values():
+        return True
+    if not params:
+        return False
+    return sc is None or not plays_builtin_profile(scenario, sc)
 
 
 def unreadable_ssp(ssp: str | os.PathLike, error: Exception) -> str:
@@ -286,21 +293,128 @@ def interrupts_outside_fmus():
             signal.signal(sig, h)
 
 
+#: How a run sets up its SSP (:func:`run_fmpy`'s ``setup``): "run" unpacks it for this run
+#: and removes everything after; "worker" keeps the unpacked SSP and FMUs and each embedded
+#: profile's SSP copy for the later runs of this process (a sweep's worker); "legacy" is
+#: "run" with a profile embedded whenever any parameter is given, as runs did before (kept so
+#: that bench.perf can measure what the other two save).
+SETUPS = ("run", "worker", "legacy")
+
+
 def ssp_with_profile(ssp: Path, sc: scenarios.Scenario, scenario: str, params: dict[str, Any],
-                     tmp: Path, fmus: Mapping[str, Path] | None = None) -> Path:
+                     tmp: Path, fmus: Mapping[str, Path] | None = None, setup: str = "run") -> Path:
     """``ssp``, or a copy in ``tmp`` with the components of ``fmus`` substituted and whose
     joystick FMU plays ``sc``'s profile when the run needs one other than the built-in
     (:func:`needs_embedded_profile`; an operator scenario's joystick plays the
     operator, not a profile); a substituted joystick without our ``scenario``
-    parameter plays its own stick."""
+    parameter plays its own stick.  With ``setup`` "worker" the copy of each profile is made
+    once per process (see :data:`SETUPS`)."""
     if fmus:
         ssp = substitute.substituted_ssp(ssp, fmus, tmp / "substituted.ssp")
-    if (sc.operator is not None or not needs_embedded_profile(scenario, params)
+    embed = (needs_embedded_profile(scenario, params) if setup == "legacy"
+             else needs_embedded_profile(scenario, params, sc))
+    if (sc.operator is not None or not embed
             or not substitute.has_variable(fmus or {}, "joystick", "scenario")):
         return ssp
+    if setup == "worker" and not fmus:
+        return _worker_profile_ssp(ssp, sc.profile.to_csv())
     csv = tmp / "profile.csv"
     sc.profile.to_csv(csv)
     return embed_profile_in_ssp(ssp, csv, tmp / "profile.ssp")
+
+
+#: This process's cache folder of "worker" set-ups (made on first use, removed at exit).
+_WORKER_DIR: list[Path] = []
+#: SSP copies with an embedded profile: (SSP file key, profile SHA-256) -> copy; a few at a time.
+_PROFILE_SSPS: dict[tuple, Path] = {}
+_PROFILE_SSPS_MAX = 8
+#: Unpacked archives (the SSP and its FMUs): file key -> folder.
+_UNPACKED: dict[tuple, str] = {}
+
+
+def _worker_dir() -> Path:
+    if not _WORKER_DIR:
+        import atexit
+
+        _WORKER_DIR.append(Path(tempfile.mkdtemp(prefix="wallmo_worker_")))
+        atexit.register(clear_worker_cache)
+    return _WORKER_DIR[0]
+
+
+def clear_worker_cache() -> None:
+    """Remove what "worker" set-ups kept in this process (done at its exit; call it before
+    ending a process with os._exit, and never while a run is going on)."""
+    for folder in _WORKER_DIR:
+        shutil.rmtree(folder, ignore_errors=True)
+    _WORKER_DIR.clear()
+    _UNPACKED.clear()
+    _PROFILE_SSPS.clear()
+
+
+def _file_key(path: str | os.PathLike) -> tuple:
+    """A file's identity for the caches: its real path, size and modification time [ns]."""
+    st = os.stat(path)
+    return (os.path.realpath(path), st.st_size, st.st_mtime_ns)
+
+
+def _worker_profile_ssp(ssp: Path, csv_text: str) -> Path:
+    """``ssp`` with the profile ``csv_text`` embedded in its joystick, made once per process."""
+    key = (_file_key(ssp), hashlib.sha256(csv_text.encode()).hexdigest())
+    path = _PROFILE_SSPS.get(key)
+    if path is not None and path.is_file():
+        return path
+    if len(_PROFILE_SSPS) >= _PROFILE_SSPS_MAX:      # start afresh (between runs, never during one)
+        clear_worker_cache()
+    folder = _worker_dir()
+    csv = folder / f"profile_{key[1][:16]}.csv"
+    csv.write_text(csv_text, encoding="utf-8")
+    path = embed_profile_in_ssp(ssp, csv, folder / f"profile_{key[1][:16]}.ssp")
+    _PROFILE_SSPS[key] = path
+    return path
+
+
+@contextlib.contextmanager
+def unpacked_once():
+    """Within this, fmpy's SSP master reuses what it unpacked before in this process.
+
+    fmpy's simulate_ssp unzips the SSP and then each of its FMUs into new temporary
+    folders at every run, and deletes them at the end; that is most of a short run's
+    set-up.  Here an archive unpacked before (same file, size and modification time) is
+    handed out again and kept, in a folder of this process removed at its exit.  The
+    FMUs are loaded from the same files every time, so a run is the same run.
+    """
+    import fmpy.ssp.simulation as fmpy_ssp
+
+    original_extract, original_shutil = fmpy_ssp.extract, fmpy_ssp.shutil
+    kept = set(_UNPACKED.values())
+
+    def extract(filename, unzipdir=None, include=None):
+        if unzipdir is not None or include is not None:
+            return original_extract(filename, unzipdir, include)
+        key = _file_key(filename)
+        folder = _UNPACKED.get(key)
+        if folder is None or not os.path.isdir(folder):
+            folder = str(original_extract(filename, tempfile.mkdtemp(dir=_worker_dir())))
+            _UNPACKED[key] = folder
+            kept.add(folder)
+        return folder
+
+    class _KeepUnpacked:
+        """fmpy's shutil, whose rmtree leaves the kept folders alone."""
+
+        def __getattr__(self, name):
+            return getattr(original_shutil, name)
+
+        @staticmethod
+        def rmtree(path, *args, **kwargs):
+            if str(path) not in kept:
+                original_shutil.rmtree(path, *args, **kwargs)
+
+    fmpy_ssp.extract, fmpy_ssp.shutil = extract, _KeepUnpacked()
+    try:
+        yield
+    finally:
+        fmpy_ssp.extract, fmpy_ssp.shutil = original_extract, original_shutil
 
 
 @contextlib.contextmanager
@@ -358,7 +472,8 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
              strategy: str | int = "nominal", step: float | None = None,
              stop_time: float | None = None, check: bool = True,
              progress: Callable[[int, int], None] | None = None,
-             fmus: Mapping[str, str | os.PathLike] | None = None, **params: Any) -> Run:
+             fmus: Mapping[str, str | os.PathLike] | None = None, setup: str = "run",
+             **params: Any) -> Run:
     """Run ``scenario`` on the packed SSP under fmpy's master; return the aligned result.
 
     ``params`` are the scenario's parameters (e.g. ``payload=130``; ``profile``: a joystick
@@ -366,20 +481,24 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     scenario's.  The SSP is checked first (fmpy silently runs a broken one).
     ``progress(k, n)`` is called after each step k of n.  ``fmus`` ({component: FMU path})
     replace components (see :func:`prepare_run`).  A failed FMI call is a RunError whose
-    ``data`` holds the steps completed before it.
+    ``data`` holds the steps completed before it.  ``setup``: one of :data:`SETUPS`
+    ("worker" for many runs in one process).
     """
     from fmpy.fmi1 import FMICallException
     from fmpy.ssp.simulation import simulate_ssp
 
+    if setup not in SETUPS:
+        raise ValueError(f"setup = {setup!r}; allowed: {', '.join(SETUPS)}")
     fmus = checked_substitutes(fmus)
     ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params, fmus)
     messages = io.StringIO()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
-        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus)
+        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus, setup)
         logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
+        reuse = unpacked_once() if setup == "worker" and not fmus else contextlib.nullcontext()
         try:
-            with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), \
+            with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), reuse, \
                     interrupts_outside_fmus(), fmpy_steps(progress, n, "plant", rows) as stepping:
                 raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
                                    parameter_set=fmpy_parameter_set(values))

@@ -128,9 +128,26 @@ def scenario_values(name: str, core=None, **params: Any) -> dict[str, Any]:
         values["joystick.reaction_delay"] = float(sc.operator.delay)
         for key in ("move", "slide", "lift"):      # the speeds the operator expects: the controller's
             values[f"joystick.s_max_{key}"] = values[f"controller.s_max_{key}"]
-    elif name in ids and not params:
+    elif name in ids and (not params or plays_builtin_profile(name, sc, core)):
         values["joystick.scenario"] = ids[name]
     return values
+
+
+def plays_builtin_profile(name: str, sc, core=None) -> bool:
+    """Whether the joystick FMU's built-in scenario ``name`` plays the stick of Scenario ``sc``:
+    a parameter such as the payload or the step leaves the stick as it is, so no per-run copy of
+    the FMU with the profile embedded is needed."""
+    core = core if core is not None else _package()
+    if name not in core.scenarios.SCENARIO_IDS.values() or sc.operator is not None:
+        return False
+    # the CSV text an embedded copy would hold (full precision, -0.0 kept): equal text, equal run
+    return sc.profile.to_csv() == _builtin_profile_csv(core, name)
+
+
+@functools.lru_cache(maxsize=16)
+def _builtin_profile_csv(core, name: str) -> str:
+    """The stick profile the joystick FMU plays for its scenario ``name``, as CSV text."""
+    return core.scenarios.get(name).profile.to_csv()
 
 
 def _ssv_value_element(value: Any) -> tuple[str, str]:

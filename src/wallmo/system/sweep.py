@@ -154,11 +154,14 @@ def _runner(master: str):
     return run_fmpy
 
 
-def run_case(case: SweepCase, ssp: bytes | str | os.PathLike, profile: str | None = None) -> dict[str, Any]:
+def run_case(case: SweepCase, ssp: bytes | str | os.PathLike, profile: str | None = None,
+             setup: str = "worker") -> dict[str, Any]:
     """Run one case (in this process) and return its row; never raises.
 
     ``ssp`` is the packed SSP, as bytes or a path of this machine; ``profile`` the
     text of a joystick CSV that replaces the scenario's stick (None: the scenario's).
+    ``setup`` (fmpy's cases; :data:`wallmo.system.run.SETUPS`): "worker" reuses the SSP
+    unpacked by an earlier case of this process, "legacy" sets every case up from scratch.
     The row holds the case, ``status`` ("ok" or "failed"), ``error`` (one line),
     ``wall_s`` (the run's wall time [s]), ``worker`` (host:pid) and the
     run's summary (see wallmo.analysis.summary; Lift adds its time to
@@ -177,6 +180,8 @@ def run_case(case: SweepCase, ssp: bytes | str | os.PathLike, profile: str | Non
             params["h_int"] = case.h_int
         if profile is not None:
             params["profile"] = str(_local_profile(profile))
+        if case.master == "fmpy":
+            params["setup"] = setup
         run = _runner(case.master)(path, case.scenario, case.strategy, step=case.step, check=False,
                                    **params)
         row.update(run.summary)
@@ -244,13 +249,14 @@ def close_client(client) -> None:
 
 
 def run_sweep(cases: Sequence[SweepCase], ssp: str | os.PathLike, client, progress: bool = True,
-              profile: str | None = None) -> list[dict[str, Any]]:
+              profile: str | None = None, setup: str = "worker") -> list[dict[str, Any]]:
     """Run ``cases`` on the cluster of ``client``; one row per case, in case order.
 
     The SSP (and ``profile``, a joystick CSV's text, if given) is sent to every
     worker once.  With ``progress`` a bar of the finished cases is shown on a
     terminal (stderr), from 0 %.  A case whose task itself failed (e.g. its
     worker process died three times) gets a failed row with the task's error.
+    ``setup``: see :func:`run_case` ("legacy" only to measure what "worker" saves).
     """
     from dask.distributed import as_completed
 
@@ -259,7 +265,7 @@ def run_sweep(cases: Sequence[SweepCase], ssp: str | os.PathLike, client, progre
     data = Path(ssp).read_bytes()
     # hash=False: a key of its own, so an earlier sweep's release of the same bytes cannot take it
     shared = client.scatter(data, broadcast=True, hash=False)
-    futures = client.map(run_case, list(cases), ssp=shared, profile=profile, pure=False)
+    futures = client.map(run_case, list(cases), ssp=shared, profile=profile, setup=setup, pure=False)
     bar = case_bar(len(futures)) if progress else None
     try:
         for _ in as_completed(futures, raise_errors=False):   # every future, finished or not
