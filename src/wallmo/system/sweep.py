@@ -271,6 +271,8 @@ def run_sweep(cases: Sequence[SweepCase], ssp: str | os.PathLike, client, progre
         for _ in as_completed(futures, raise_errors=False):   # every future, finished or not
             if bar is not None:
                 bar.update(1)
+        if bar is not None:
+            bar.refresh()       # the last cases may come within tqdm's refresh interval: show 100 %
     finally:
         if bar is not None:
             bar.close()
