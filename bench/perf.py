@@ -11,7 +11,9 @@ goes to bench/results/perf.json, the plots beside them):
   (bench/noop.py: same variables, connectors, connections and parameters),
   (c) the core's pure-numpy simulation.  Medians of ``--repeats`` runs, run
   interleaved; ratios a/b and a/c, real-time factors (simulated s per wall s),
-  and the per-step cost with the set-up (unzip, instantiate) taken out.  Also a
+  the per-step cost with the set-up (unzip, instantiate) taken out, and (a)'s step
+  split into the master (= b), the plant, controller and joystick core objects
+  (replayed on (a)'s inputs) and the slaves' glue (the rest).  Also a
   and b on copies of the SSPs that keep only the connected connectors (what a
   recording option that trims the unconnected outputs would buy).
 * ``profile``: the plant FMU alone, stepped by fmpy's own ``do_step`` on the
@@ -24,8 +26,9 @@ goes to bench/results/perf.json, the plots beside them):
   (plant internal step min(h, 1 ms)), a finer step grid of the Lift and Slide
   on the core to see where the Jacobi delay hurts the paper's law, and the
   accuracy/speed plot step_tradeoff.png.
-* ``sweep``: 64 cases (seeded sample) on a LocalCluster of 1 and of 2 worker
-  processes: the speed-up.
+* ``sweep``: 64 cases (seeded sample) on a LocalCluster: the per-case set-up runs had
+  before against the worker's reuse (2 workers), and 1 against 2 workers; the per-case
+  overhead (a case run for one step).
 """
 from __future__ import annotations
 
@@ -172,6 +175,7 @@ def section_floor(ssps: dict[str, Path], repeats: int) -> dict[str, Any]:
         keep(runs, "c", wall, cpu)
     # (a) really did the work: it equals the core's simulation
     diff = max(float(np.max(np.abs(a_raw[f"plant.{f}"] - ref[f][1:]))) for f in ("q1", "q2", "q3"))
+    cores = core_step_costs(a_raw, sc, repeats)
     out: dict[str, Any] = {"scenario": "install", "strategy": "nominal", "step_s": sc.step, "steps": n,
                            "simulated_s": n * sc.step, "repeats": repeats, "runs": runs, "setup": setup,
                            "connectors": {k: connector_count(ssps[k]) for k in names},
@@ -188,6 +192,15 @@ def section_floor(ssps: dict[str, Path], repeats: int) -> dict[str, Any]:
                       "trim_saves_a": 1 - med["a_trim"] / med["a"],
                       "trim_saves_b": 1 - med["b_trim"] / med["b"],
                       "trim_saves_a_per_step_us": (per_step["a"] - per_step["a_trim"]) * 1e6}
+    # (a)'s step = the master's (b: fmpy, pythonfmu, the FMI front end, an empty do_step) + each
+    # core object's step + the slaves' glue (the rest: input checks, publishing, Inputs)
+    cpu_step = out["cpu"]["per_step_us"]
+    split = {"master (fmpy + pythonfmu, = b)": cpu_step["b"],
+             "plant (core Plant.step)": cores["plant"], "controller (core Controller.step)": cores["controller"],
+             "joystick (core stick step)": cores["joystick"]}
+    split["slave glue (the rest of a)"] = cpu_step["a"] - sum(split.values())
+    out["split_cpu_us_per_step"] = split
+    out["replay_identical"] = cores["identical"]
     _print(f"\n== (1) the floor: install, {n} steps of {sc.step * 1e3:g} ms ({n * sc.step:g} s), "
            f"medians of {repeats} ==")
     _print(f"{'':26s}{'wall [s]':>9s}{'RTF':>7s}{'us/step':>9s}{'CPU [s]':>9s}{'RTF':>7s}{'us/step':>9s}"
@@ -206,7 +219,66 @@ def section_floor(ssps: dict[str, Path], repeats: int) -> dict[str, Any]:
                f"{o['trim_saves_a']:.0%} of a ({o['trim_saves_a_per_step_us']:.0f} us/step), "
                f"{o['trim_saves_b']:.0%} of b")
     _print(f"a against the core: max joint difference {diff:.1e}")
+    _print(f"(a)'s step split, CPU us per step (core steps replayed on (a)'s recorded inputs; "
+           f"their outputs equal (a)'s: {cores['identical']}):")
+    for k, v in split.items():
+        _print(f"  {k:40s}{v:8.1f}{v / cpu_step['a']:8.1%}")
     return out
+
+
+def core_step_costs(raw: np.ndarray, sc: scenarios.Scenario, repeats: int) -> dict[str, Any]:
+    """CPU us per step of each core object (Plant, Controller, the stick) replayed outside FMI on
+    the inputs run (a) gave its FMU (fmpy's row k holds the connectors after step k, so the inputs
+    of step k + 1; step 1's are 0.0), and whether the replay gives (a)'s outputs bit for bit."""
+    from wallmo.controller import Controller, Inputs
+
+    n, h = len(raw), sc.step
+    t, times_of_steps = 0.0, []
+    for _ in range(n):              # fmpy's communication points: it adds up the step
+        times_of_steps.append(t)
+        t += h
+
+    def column(name: str) -> list:
+        return [0.0] + raw[name][:-1].tolist()
+
+    plant_u = list(zip(*(column(f"plant.qd_ref{i}") for i in (1, 2, 3))))
+    c = {k: column(f"controller.{k}") for k in ("mode", "alpha", "knob", *(f"{s}{i}" for s in
+                                                    ("q", "qd", "tau", "sat") for i in (1, 2, 3)))}
+    ctrl_u = [Inputs(int(c["mode"][k]), c["alpha"][k], c["knob"][k],
+                     (c["q1"][k], c["q2"][k], c["q3"][k]), (c["qd1"][k], c["qd2"][k], c["qd3"][k]),
+                     (c["tau1"][k], c["tau2"][k], c["tau3"][k]),
+                     (bool(c["sat1"][k]), bool(c["sat2"][k]), bool(c["sat3"][k]))) for k in range(n)]
+    joy_u = list(zip(*(column(f"joystick.{k}") for k in ("x", "y", "theta"))))
+    times: dict[str, list[float]] = {"plant": [], "controller": [], "joystick": []}
+    outputs: dict[str, list] = {}
+    for _ in range(repeats):
+        plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int)
+        ctrl = Controller("nominal", s_max=sc.s_max)
+        stick = sc.stick()
+        stick.start(0.0)
+        q, ref, joy = [], [], []
+        c0 = time.process_time()
+        for u in plant_u:
+            plant.step(u, h)
+            q.append(plant.q)
+        c1 = time.process_time()
+        for t, u in zip(times_of_steps, ctrl_u):
+            ctrl.step(t, h, u)
+            ref.append(ctrl.qd_ref)
+        c2 = time.process_time()
+        for t, u in zip(times_of_steps, joy_u):
+            joy.append(stick.step(t, h, u))
+        c3 = time.process_time()
+        for key, dt in zip(times, (c1 - c0, c2 - c1, c3 - c2)):
+            times[key].append(dt / n * 1e6)
+        outputs = {"plant": q, "controller": ref, "joystick": joy}
+    got = {"plant": np.array(outputs["plant"]), "controller": np.array(outputs["controller"]),
+           "joystick": np.array([j[1] for j in outputs["joystick"]])}
+    want = {"plant": np.stack([raw[f"plant.q{i}"] for i in (1, 2, 3)], axis=1),
+            "controller": np.stack([raw[f"controller.qd_ref{i}"] for i in (1, 2, 3)], axis=1),
+            "joystick": raw["joystick.alpha"]}
+    identical = all(np.array_equal(got[k], want[k]) for k in got)
+    return {**{k: median(v) for k, v in times.items()}, "identical": identical}
 
 
 # -- (2) the plant's per-step cost ------------------------------------------------------
@@ -482,44 +554,80 @@ def plot_tradeoff(cost: list[dict], acc: list[dict], path: Path) -> Path:
 
 # -- (5) sweep speed-up -------------------------------------------------------------------
 
+#: The sweep's configurations timed: (set-up, worker processes).  "legacy" is the per-case
+#: set-up runs had before (the profile embedded at every case, the SSP unpacked at every case).
+SWEEP_CONFIGS = (("legacy", 2), ("worker", 2), ("worker", 1))
+
+
+def case_overhead(ssp: Path, cases, setup: str, repeats: int = 3) -> float:
+    """Median wall time [s] of ``cases`` run in this process for one step each, as a sweep's
+    worker runs them (after a warm-up): everything a case costs but its other steps."""
+    from wallmo.system.run import run_fmpy
+
+    walls = []
+    for k in range(repeats + 1):
+        for c in cases:
+            t0 = time.perf_counter()
+            run_fmpy(ssp, c.scenario, c.strategy, step=c.step, stop_time=c.step, check=False,
+                     payload=c.payload, setup=setup)
+            if k:
+                walls.append(time.perf_counter() - t0)
+    return median(walls)
+
+
 def section_sweep(ssp: Path, n_cases: int, rounds: int, out_dir: Path) -> dict[str, Any]:
-    """``n_cases`` seeded cases on 1 and on 2 worker processes (``rounds`` times each, alternating)."""
+    """``n_cases`` seeded cases: the old per-case set-up against the new on 2 workers, and the new
+    on 1 worker (the speed-up), ``rounds`` times, alternating; the per-case overhead."""
     from wallmo.system import sweep
+    from wallmo.system.run import clear_worker_cache
 
     cases = sweep.sample(n_cases, ["lift", "slide", "move"], list(STRATEGY_IDS), [1e-3, 0.5e-3], seed=0)
-    walls: dict[int, list[float]] = {1: [], 2: []}
+    overhead = {setup: case_overhead(ssp, cases[:6], setup) for setup in ("legacy", "worker")}
+    clear_worker_cache()
+    walls: dict[str, list[float]] = {f"{s}_{w}": [] for s, w in SWEEP_CONFIGS}
     ceilings = []
-    results: dict[int, list] = {}
+    results: dict[str, list] = {}
     for _ in range(rounds):
         ceilings.append(parallel_ceiling())
-        for workers in (1, 2):
+        for setup, workers in SWEEP_CONFIGS:
             client = sweep.local_client(workers)
             try:
                 client.wait_for_workers(workers)
-                sweep.run_sweep(cases[:2 * workers], ssp, client, progress=False)    # warm-up
+                sweep.run_sweep(cases[:2 * workers], ssp, client, progress=False, setup=setup)   # warm-up
                 t0 = time.perf_counter()
-                rows = sweep.run_sweep(cases, ssp, client, progress=False)
-                walls[workers].append(time.perf_counter() - t0)
+                rows = sweep.run_sweep(cases, ssp, client, progress=False, setup=setup)
+                walls[f"{setup}_{workers}"].append(time.perf_counter() - t0)
             finally:
                 sweep.close_client(client)
-            results[workers] = rows
-    same = all(r1.get("max_path_error_mm") == r2.get("max_path_error_mm")
-               for r1, r2 in zip(results[1], results[2]))
-    ok = sum(r["status"] == "ok" for r in results[2])
-    sweep.write_table(results[2], out_dir / "sweep64.csv")
-    sweep.plot_summary(results[2], out_dir / "sweep64.png", "bench.perf sweep, 2 workers")
-    m1, m2 = median(walls[1]), median(walls[2])
-    case_s = sum(r["wall_s"] for r in results[2])
-    out = {"cases": n_cases, "ok": ok, "rounds": rounds, "wall_s": walls, "median_1": m1, "median_2": m2,
-           "speedup": m1 / m2, "speedups": [a / b for a, b in zip(walls[1], walls[2])],
-           "machine_ceiling": ceilings, "sum_case_wall_s": case_s, "identical_results": same,
+            results[f"{setup}_{workers}"] = rows
+
+    def outcome(r: dict) -> dict:
+        return {k: v for k, v in r.items() if k not in ("wall_s", "worker")}
+
+    base = [outcome(r) for r in results["legacy_2"]]
+    same = all([outcome(r) for r in rows] == base for rows in results.values())
+    ok = sum(r["status"] == "ok" for r in results["worker_2"])
+    sweep.write_table(results["worker_2"], out_dir / "sweep64.csv")
+    sweep.plot_summary(results["worker_2"], out_dir / "sweep64.png", "bench.perf sweep, 2 workers")
+    med = {k: median(v) for k, v in walls.items()}
+    case_s = {k: sum(r["wall_s"] for r in rows) / len(rows) for k, rows in results.items()}
+    out = {"cases": n_cases, "ok": ok, "rounds": rounds, "wall_s": walls, "median_s": med,
+           "before_over_after": med["legacy_2"] / med["worker_2"],
+           "speedup_1_to_2_workers": med["worker_1"] / med["worker_2"],
+           "case_overhead_s": overhead, "mean_case_wall_s": case_s,
+           "machine_ceiling": ceilings, "identical_results": same,
            "load_average_after": os.getloadavg()}
     _print(f"\n== (5) sweep: {n_cases} cases (lift/slide/move x strategies x 0.5/1 ms, payload 40-130 kg), "
            f"{rounds} rounds ==")
-    _print(f"1 worker: {m1:.2f} s, 2 workers: {m2:.2f} s, speed-up {m1 / m2:.2f} (rounds: "
-           f"{', '.join(f'{x:.2f}' for x in out['speedups'])}); what this machine gave two CPU-bound "
-           f"processes just before: {', '.join(f'{x:.2f}' for x in ceilings)}; {ok} ok; results identical "
-           f"on 1 and 2 workers: {same}; sum of case wall times {case_s:.1f} s")
+    _print(f"2 workers: before (per-case set-up) {med['legacy_2']:.2f} s, after {med['worker_2']:.2f} s: "
+           f"{out['before_over_after']:.2f}x; 1 worker after: {med['worker_1']:.2f} s, speed-up 1 -> 2 "
+           f"workers {out['speedup_1_to_2_workers']:.2f}")
+    _print(f"rounds [s]: " + "; ".join(f"{k} {', '.join(f'{x:.2f}' for x in v)}" for k, v in walls.items()))
+    _print(f"per-case overhead (a case run for one step, in-process, median): before "
+           f"{overhead['legacy'] * 1e3:.1f} ms, after {overhead['worker'] * 1e3:.1f} ms; mean case wall "
+           f"time before {case_s['legacy_2'] * 1e3:.0f} ms, after {case_s['worker_2'] * 1e3:.0f} ms")
+    _print(f"what this machine gave two CPU-bound processes before each round: "
+           f"{', '.join(f'{x:.2f}' for x in ceilings)}; {ok} ok; the same rows in every configuration: {same}")
     return out
 
 
@@ -580,7 +688,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="runs per median (default 5, at least 5 for a/b)")
     ap.add_argument("--quick", action="store_true", help="smoke run: 3 repeats, 1/10 of the scaling times, "
                                                          "16 sweep cases")
-    ap.add_argument("--sweep-rounds", type=int, default=3, help="1-vs-2-worker rounds of the sweep (default 3)")
+    ap.add_argument("--sweep-rounds", type=int, default=2, help="rounds of the sweep's configurations "
+                                                                "(default 2)")
     ap.add_argument("--out", default=str(RESULTS), help=f"results folder (default {RESULTS.relative_to(ROOT)})")
     args = ap.parse_args(argv)
     sections = args.only or ["floor", "profile", "scaling", "steps", "sweep"]

@@ -229,13 +229,23 @@ def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams,
     return path_brake(prim, s_end, 0.0, xe0, direction, p, payloads=payloads)[0]
 
 
+#: Width of the path cells over which the guard bounds its braking terms [m or rad] (see
+#: _GuardedPrimitive.can_bind), and the margins of those bounds: each bound is the larger end
+#: value plus the change across the cell, times CELL_GROWTH, plus CELL_SLACK of the scale (the
+#: effort limit for efforts, the largest value of the kind at the cell's ends otherwise).
+CELL = 0.02
+CELL_GROWTH = 1.1
+CELL_SLACK = 0.01
+
+
 class _GuardedPrimitive:
     """What the guard needs of one primitive from one start pose, kept while it runs: the
-    segment, the deceleration at its ends, and the braking terms at the last s asked for
-    (the robust strategy guards twice from the same s in a period)."""
+    segment, the deceleration at its ends, the braking terms at the last s asked for (the
+    robust strategy guards twice from the same s in a period), and bounds of those terms over
+    cells of the segment, which tell when the guard cannot bind (:meth:`can_bind`)."""
 
     __slots__ = ("prim", "xe0", "p", "payloads", "models", "s_lo", "s_hi", "end_brake",
-                 "s_last", "terms_last")
+                 "s_last", "terms_last", "cells", "ends", "room_lo", "room_hi")
 
     def __init__(self, prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]):
         self.prim, self.xe0, self.p, self.payloads = prim, xe0, p, payloads
@@ -245,13 +255,84 @@ class _GuardedPrimitive:
                           for d in (-1.0, 1.0)}
         self.s_last = None
         self.terms_last = None
+        self.cells: dict[int, tuple | None] = {}
+        self.ends: dict[int, tuple] = {}
+        # a measured joint's room to the nearer of its two limits is room_lo or room_hi less q
+        self.room_lo = tuple(p.q_min[i] + MARGIN[i] for i in range(3))
+        self.room_hi = tuple(p.q_max[i] - MARGIN[i] for i in range(3))
 
     def terms(self, s: float):
         """(dq/ds, braking terms) at s (see _brake_terms)."""
-        if s != self.s_last or self.s_last is None:
+        if s != self.s_last:
             self.terms_last = _brake_terms(self.prim, s, self.xe0, self.p, self.models)
             self.s_last = s
         return self.terms_last
+
+    def _end(self, k: int) -> tuple:
+        """(dq/ds, braking terms) at the k-th cell boundary."""
+        hit = self.ends.get(k)
+        if hit is None:
+            s = min(self.s_lo + k * CELL, self.s_hi)
+            hit = self.ends[k] = _brake_terms(self.prim, s, self.xe0, self.p, self.models)
+        return hit
+
+    def _cell(self, k: int) -> tuple | None:
+        """Bounds over cell k, from the terms at its two ends: ((tau_max - |g|, |A|, |M r|) per
+        payload end and drive, |dq/ds| per joint), or None where an end has no terms."""
+        if k in self.cells:
+            return self.cells[k]
+        (ra, ta), (rb, tb) = self._end(k), self._end(k + 1)
+        bound = None
+        if ta is not None and tb is not None:
+            def over(a: float, b: float, scale: float) -> float:
+                return CELL_GROWTH * (max(abs(a), abs(b)) + abs(b - a)) + CELL_SLACK * scale
+
+            k_scale = max(max(abs(x[0]) for x in ta), max(abs(x[0]) for x in tb))
+            r_scale = max(max(abs(x) for x in ra), max(abs(x) for x in rb))
+            drives = tuple((tau - over(ga, gb, tau), over(aa, ab, tau), over(ka, kb, k_scale))
+                           for (ka, aa, ga, tau), (kb, ab, gb, _) in zip(ta, tb))
+            bound = (drives, tuple(over(ra[i], rb[i], r_scale) for i in range(3)))
+        self.cells[k] = bound
+        return bound
+
+    def can_bind(self, s_prev: float, s: float, s_dot: float, ds: float, s_dot_stick: float,
+                 direction: float, room: float, h: float, q) -> bool:
+        """False when guard_path surely returns the proposed step unchanged, from bounds alone.
+
+        Each drive's budget is at least BRAKE_SHARE (tau_max - |g| - |A| v^2) / |M r| (the
+        budget of path_brake, every term at its worst), and a lower bound of the deceleration
+        gives a lower bound of the cap (stop_speed grows with it).  The terms are bounded over
+        the cell of s_prev from their values at the cell's ends; near the segment's ends, where
+        the terms may be missing, and whenever the bound is not clear by a margin, this says True
+        and guard_path computes the cap itself.
+        """
+        if not (self.s_lo + 2 * _EPS <= s_prev <= self.s_hi - 2 * _EPS and self.s_lo <= s <= self.s_hi
+                and room > 0.0):
+            return True
+        cell = self._cell(int((s_prev - self.s_lo) // CELL))
+        if cell is None:
+            return True
+        drives, rates = cell
+        v = max(abs(s_dot), abs(s_dot_stick), abs(ds) / h)
+        v2 = v * v
+        a = self.end_brake[direction]
+        for free, a_v, k in drives:
+            left = free - a_v * v2
+            if left <= 0.0:
+                return True
+            a = min(a, BRAKE_SHARE * left / k)
+        if not a > 0.0:
+            return True
+        cap = stop_speed(a, room, h)
+        for i in range(3):
+            if rates[i] > 0.0:          # (a joint that does not move along the path has no cap)
+                joint_room = min(self.room_hi[i] - q[i], q[i] - self.room_lo[i])
+                if not joint_room > 0.0:
+                    return True
+                cap = min(cap, stop_speed(a, joint_room / rates[i], h))
+        cap *= 1.0 - 1e-9           # clear of any rounding in the cap guard_path would compute
+        return not (abs(s_dot) <= cap and abs(ds) <= cap * h and (abs(s_dot_stick) <= cap
+                                                                  or s_dot_stick * direction <= 0))
 
 
 #: The guarded primitives by (primitive, start pose, parameters, payloads); a few at a time.
@@ -327,6 +408,8 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
+    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q):
+        return lead, s, s_dot
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
