@@ -55,12 +55,16 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
     plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int)
     ctrl = Controller(strategy, s_max=sc.s_max, **controller)
     out = np.zeros(n + 1, DTYPE)
-    stick = sc.stick()
+    rows: list[tuple] = []          # written into out a block at a time (numpy's per-field
+    stick = sc.stick()              # assignment costs more than the row itself)
     joy = stick.start(0.0)
     zeros = (0.0, 0.0, 0.0)
     for k in range(n + 1):
         t = k * h
-        _record(out[k], t, plant, ctrl, joy)
+        rows.append(_row(t, plant, ctrl, joy))
+        if len(rows) == _BLOCK:
+            out[k + 1 - _BLOCK:k + 1] = np.array(rows, DTYPE)
+            rows.clear()
         if k == n:
             break
         if k == 0:   # fmpy: every input is 0.0 before the first exchange
@@ -73,19 +77,19 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
         ctrl.step(t, h, u_ctrl)
         plant.step(u_plant, h)
         joy = stick.step(t, h, u_joy)
+    if rows:
+        out[n + 1 - len(rows):] = np.array(rows, DTYPE)
     return out
 
 
-def _record(row, t, plant: Plant, ctrl: Controller, joy) -> None:
-    row["time"] = t
-    for i in range(3):
-        j = str(i + 1)
-        row["q" + j] = plant.q[i]
-        row["qd" + j] = plant.qd[i]
-        row["tau" + j] = plant.tau[i]
-        row["sat" + j] = bool(plant.sat[i])
-        row["stop" + j] = plant.stop[i]
-    row["x"], row["y"], row["theta"] = plant.pose
-    row["x_ref"], row["y_ref"], row["theta_ref"] = ctrl.x_ref, ctrl.y_ref, ctrl.theta_ref
-    row["s"], row["s_dot"], row["lead"] = ctrl.s, ctrl.s_dot, ctrl.lead
-    row["mode"], row["alpha"], row["knob"] = joy
+#: Rows of a result converted to numpy at a time.
+_BLOCK = 4096
+
+
+def _row(t, plant: Plant, ctrl: Controller, joy) -> tuple:
+    """One result row, the values in the order of :data:`FIELDS`."""
+    q, qd, tau, sat, stop, pose = plant.q, plant.qd, plant.tau, plant.sat, plant.stop, plant.pose
+    return (t, q[0], q[1], q[2], qd[0], qd[1], qd[2], tau[0], tau[1], tau[2],
+            bool(sat[0]), bool(sat[1]), bool(sat[2]), stop[0], stop[1], stop[2],
+            pose[0], pose[1], pose[2], ctrl.x_ref, ctrl.y_ref, ctrl.theta_ref,
+            ctrl.s, ctrl.s_dot, ctrl.lead, joy[0], joy[1], joy[2])
