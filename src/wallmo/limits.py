@@ -323,30 +323,42 @@ class _GuardedPrimitive:
             a = min(a, BRAKE_SHARE * left / k)
         if not a > 0.0:
             return True
-        cap = stop_speed(a, room, h)
+        # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v h / 2 (see
+        # stop_speed), fits into each room; v a little above the speed, clear of any rounding
+        v = max(abs(s_dot), abs(ds) / h, abs(s_dot_stick) if s_dot_stick * direction > 0 else 0.0)
+        v *= 1.0 + 1e-6
+        stop = v * v / (2.0 * a) + 0.5 * v * h
+        if stop > room:
+            return True
         for i in range(3):
             if rates[i] > 0.0:          # (a joint that does not move along the path has no cap)
-                joint_room = min(self.room_hi[i] - q[i], q[i] - self.room_lo[i])
-                if not joint_room > 0.0:
+                if stop * rates[i] > min(self.room_hi[i] - q[i], q[i] - self.room_lo[i]):
                     return True
-                cap = min(cap, stop_speed(a, joint_room / rates[i], h))
-        cap *= 1.0 - 1e-9           # clear of any rounding in the cap guard_path would compute
-        return not (abs(s_dot) <= cap and abs(ds) <= cap * h and (abs(s_dot_stick) <= cap
-                                                                  or s_dot_stick * direction <= 0))
+        return False
 
 
 #: The guarded primitives by (primitive, start pose, parameters, payloads); a few at a time.
 _GUARDED: dict[tuple, _GuardedPrimitive] = {}
 _GUARDED_MAX = 64
+_LAST: list = [None]
 
 
-def _guarded(prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]) -> _GuardedPrimitive:
+def _guarded(prim, xe0, p: RobotParams, payloads) -> _GuardedPrimitive:
+    """The guarded primitive of (prim, start pose xe0, p, payloads): the last one asked for
+    (a primitive is guarded step after step), else one from the table or a new one."""
+    g = _LAST[0]
+    if (g is not None and g.prim is prim and g.p is p and type(xe0) is tuple and g.xe0 == xe0
+            and type(payloads) is tuple and g.payloads == payloads):
+        return g
+    xe0 = (float(xe0[0]), float(xe0[1]), float(xe0[2]))
+    payloads = (float(payloads[0]), float(payloads[1]))
     key = (prim, xe0, p, payloads)
     g = _GUARDED.get(key)
     if g is None:
         if len(_GUARDED) >= _GUARDED_MAX:
             _GUARDED.clear()
         g = _GUARDED[key] = _GuardedPrimitive(prim, xe0, p, payloads)
+    _LAST[0] = g
     return g
 
 
@@ -403,8 +415,7 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     direction = 1.0 if (ds if ds != 0.0 else asked) > 0 else -1.0
     if asked * direction < 0:
         asked = ds / h
-    guarded = _guarded(prim, (float(xe0[0]), float(xe0[1]), float(xe0[2])), p,
-                       (float(payloads[0]), float(payloads[1])))
+    guarded = _guarded(prim, xe0, p, payloads)
     s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))

@@ -70,8 +70,9 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
         if k == 0:   # fmpy: every input is 0.0 before the first exchange
             u_ctrl = Inputs(0, 0.0, 0.0, zeros, zeros, zeros, (False,) * 3)
         else:
+            sat = plant.sat
             u_ctrl = Inputs(joy[0], joy[1], joy[2], plant.q, plant.qd, plant.tau,
-                            tuple(bool(v) for v in plant.sat))
+                            (bool(sat[0]), bool(sat[1]), bool(sat[2])))
         u_plant = ctrl.qd_ref
         u_joy = zeros if k == 0 else plant.pose
         ctrl.step(t, h, u_ctrl)
