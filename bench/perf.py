@@ -559,20 +559,21 @@ def plot_tradeoff(cost: list[dict], acc: list[dict], path: Path) -> Path:
 SWEEP_CONFIGS = (("legacy", 2), ("worker", 2), ("worker", 1))
 
 
-def case_overhead(ssp: Path, cases, setup: str, repeats: int = 3) -> float:
-    """Median wall time [s] of ``cases`` run in this process for one step each, as a sweep's
-    worker runs them (after a warm-up): everything a case costs but its other steps."""
+def case_overhead(ssp: Path, cases, setup: str, repeats: int = 3) -> dict[str, float]:
+    """Median wall and CPU time [s] of ``cases`` run in this process for one step each, as a
+    sweep's worker runs them (after a warm-up): everything a case costs but its other steps."""
     from wallmo.system.run import run_fmpy
 
-    walls = []
+    walls, cpus = [], []
     for k in range(repeats + 1):
         for c in cases:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             run_fmpy(ssp, c.scenario, c.strategy, step=c.step, stop_time=c.step, check=False,
                      payload=c.payload, setup=setup)
             if k:
                 walls.append(time.perf_counter() - t0)
-    return median(walls)
+                cpus.append(time.process_time() - c0)
+    return {"wall": median(walls), "cpu": median(cpus)}
 
 
 def section_sweep(ssp: Path, n_cases: int, rounds: int, out_dir: Path) -> dict[str, Any]:
@@ -623,9 +624,10 @@ def section_sweep(ssp: Path, n_cases: int, rounds: int, out_dir: Path) -> dict[s
            f"{out['before_over_after']:.2f}x; 1 worker after: {med['worker_1']:.2f} s, speed-up 1 -> 2 "
            f"workers {out['speedup_1_to_2_workers']:.2f}")
     _print(f"rounds [s]: " + "; ".join(f"{k} {', '.join(f'{x:.2f}' for x in v)}" for k, v in walls.items()))
-    _print(f"per-case overhead (a case run for one step, in-process, median): before "
-           f"{overhead['legacy'] * 1e3:.1f} ms, after {overhead['worker'] * 1e3:.1f} ms; mean case wall "
-           f"time before {case_s['legacy_2'] * 1e3:.0f} ms, after {case_s['worker_2'] * 1e3:.0f} ms")
+    _print(f"per-case overhead (a case run for one step, in-process, median wall / CPU): before "
+           f"{overhead['legacy']['wall'] * 1e3:.1f} / {overhead['legacy']['cpu'] * 1e3:.1f} ms, after "
+           f"{overhead['worker']['wall'] * 1e3:.1f} / {overhead['worker']['cpu'] * 1e3:.1f} ms; mean case "
+           f"wall time before {case_s['legacy_2'] * 1e3:.0f} ms, after {case_s['worker_2'] * 1e3:.0f} ms")
     _print(f"what this machine gave two CPU-bound processes before each round: "
            f"{', '.join(f'{x:.2f}' for x in ceilings)}; {ok} ok; the same rows in every configuration: {same}")
     return out

@@ -330,6 +330,8 @@ _PROFILE_SSPS: dict[tuple, Path] = {}
 _PROFILE_SSPS_MAX = 8
 #: Unpacked archives (the SSP and its FMUs): file key -> folder.
 _UNPACKED: dict[tuple, str] = {}
+#: fmpy's model descriptions of the unpacked FMUs: (file key, fmpy's validation options) -> it.
+_MODEL_DESCRIPTIONS: dict[tuple, Any] = {}
 
 
 def _worker_dir() -> Path:
@@ -348,6 +350,7 @@ def clear_worker_cache() -> None:
         shutil.rmtree(folder, ignore_errors=True)
     _WORKER_DIR.clear()
     _UNPACKED.clear()
+    _MODEL_DESCRIPTIONS.clear()
     _PROFILE_SSPS.clear()
 
 
@@ -380,13 +383,25 @@ def unpacked_once():
     fmpy's simulate_ssp unzips the SSP and then each of its FMUs into new temporary
     folders at every run, and deletes them at the end; that is most of a short run's
     set-up.  Here an archive unpacked before (same file, size and modification time) is
-    handed out again and kept, in a folder of this process removed at its exit.  The
-    FMUs are loaded from the same files every time, so a run is the same run.
+    handed out again and kept, in a folder of this process removed at its exit, and each
+    FMU's modelDescription.xml is parsed once.  The FMUs are loaded from the same files
+    every time, so a run is the same run.
     """
     import fmpy.ssp.simulation as fmpy_ssp
 
     original_extract, original_shutil = fmpy_ssp.extract, fmpy_ssp.shutil
+    original_read = fmpy_ssp.read_model_description
     kept = set(_UNPACKED.values())
+
+    def read_model_description(filename, validate=True, validate_variable_names=False,
+                               validate_model_structure=False):
+        # fmpy reads it, never changes it: one parse per FMU file
+        key = (_file_key(filename), validate, validate_variable_names, validate_model_structure)
+        md = _MODEL_DESCRIPTIONS.get(key)
+        if md is None:
+            md = _MODEL_DESCRIPTIONS[key] = original_read(filename, validate, validate_variable_names,
+                                                          validate_model_structure)
+        return md
 
     def extract(filename, unzipdir=None, include=None):
         if unzipdir is not None or include is not None:
@@ -411,10 +426,12 @@ def unpacked_once():
                 original_shutil.rmtree(path, *args, **kwargs)
 
     fmpy_ssp.extract, fmpy_ssp.shutil = extract, _KeepUnpacked()
+    fmpy_ssp.read_model_description = read_model_description
     try:
         yield
     finally:
         fmpy_ssp.extract, fmpy_ssp.shutil = original_extract, original_shutil
+        fmpy_ssp.read_model_description = original_read
 
 
 @contextlib.contextmanager
