@@ -225,7 +225,7 @@ def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotPara
 
 @lru_cache(maxsize=512)
 def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams,
-               payloads: tuple[float, float] = PAYLOAD_RANGE) -> float:
+               *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> float:
     return path_brake(prim, s_end, 0.0, xe0, direction, p, payloads=payloads)[0]
 
 
@@ -251,8 +251,8 @@ class _GuardedPrimitive:
         self.prim, self.xe0, self.p, self.payloads = prim, xe0, p, payloads
         self.models = _payload_models(p, payloads)
         self.s_lo, self.s_hi = path_interval(prim, xe0, p)
-        self.end_brake = {d: _end_brake(prim, self.s_hi if d > 0 else self.s_lo, xe0, d, p, payloads)
-                          for d in (-1.0, 1.0)}
+        self.end_brake = {d: _end_brake(prim, self.s_hi if d > 0 else self.s_lo, xe0, d, p,
+                                        payloads=payloads) for d in (-1.0, 1.0)}
         self.s_last = None
         self.terms_last = None
         self.cells: dict[int, tuple | None] = {}
