@@ -58,7 +58,7 @@ SEARCH_EXTENT = 4.0
 BOUNDARY_TOL = 1e-9
 
 
-@lru_cache(maxsize=16)
+@lru_cache(maxsize=64)
 def _payload_models(p: RobotParams, payloads: tuple[float, float] = PAYLOAD_RANGE):
     """arm_model of ``p`` at both ends of the payload interval ``payloads`` [kg]."""
     return tuple(arm_model(p.with_payload(m)) for m in payloads)
@@ -392,15 +392,15 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
-               s_dot_stick: float = 0.0,
-               payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple[int, float, float]:
+               s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE
+               ) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
     ``q`` the measured joints.  ``s_dot_stick`` is the path speed the stick asks
     for when the strategy commands a leading joint at that speed (the paper's
-    law), else 0.  ``payloads`` [kg] is the payload interval whose ends the braking
-    budget is taken at.  Returns the step unchanged when it is safe; otherwise lead
+    law), else 0.  ``payloads`` [kg] is the payload interval the braking budget
+    is taken at (its worse end).  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
