@@ -162,6 +162,59 @@ def path_interval(prim, xe0: tuple, p: RobotParams = DEFAULT) -> tuple[float, fl
     return ends[0], ends[1]
 
 
+#: Half-width of the central difference that gives d^2q/ds^2 along the path [m or rad].
+_EPS = 1e-6
+
+
+def _brake_terms(prim, s: float, xe0, p: RobotParams, models) -> tuple[tuple, tuple | None]:
+    """(dq/ds, the braking terms) at s: per payload model and drive, (M r, M r' + V(q, r), g,
+    effort limit) of path_brake's budget; the terms are None where the path is unreachable.
+
+    The speed and the direction only scale and sign these, so one evaluation serves every
+    speed and direction asked at s.
+    """
+    q = _joints(prim, s, xe0, p)
+    if q is None:
+        return (0.0, 0.0, 0.0), None
+    r = solve_jacobian(q, prim.tangent(s, xe0, p), p)
+    qa, qb = _joints(prim, s - _EPS, xe0, p), _joints(prim, s + _EPS, xe0, p)
+    if qa is None or qb is None:
+        return r, None
+    ra = solve_jacobian(qa, prim.tangent(s - _EPS, xe0, p), p)
+    rb = solve_jacobian(qb, prim.tangent(s + _EPS, xe0, p), p)
+    two_eps = 2 * _EPS
+    r0, r1, r2 = r
+    d0, d1, d2 = (rb[0] - ra[0]) / two_eps, (rb[1] - ra[1]) / two_eps, (rb[2] - ra[2]) / two_eps
+    q0, q1, q2 = q
+    s3, c3 = math.sin(q2), math.cos(q2)
+    tau_max = p.tau_max
+    terms = []
+    for model in models:
+        m11, m12, m13, m22, m23, m33 = model.mass(q1, s3, c3)
+        g = model.gravity(q0, q1, q2)
+        vg = model.bias(q0, q1, q2, s3, c3, r0, r1, r2, False)   # V(q, r) + g
+        # the sums start at 0.0 as sum() does, so that every bit (the sign of a zero too) is the
+        # plain formula's
+        for i, (a, b, c) in enumerate(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))):
+            mr = 0.0 + a * r0 + b * r1 + c * r2
+            mdr = 0.0 + a * d0 + b * d1 + c * d2
+            terms.append((mr, mdr + vg[i] - g[i], g[i], tau_max[i]))
+    return r, tuple(terms)
+
+
+def _brake(terms, sd2: float, direction: float) -> float:
+    """path_brake's deceleration from its terms at s_dot^2 = sd2, braking in ``direction``."""
+    best = math.inf
+    for mr, a_v, g, tau_max in terms:
+        k = -direction * mr                     # effort per unit of braking
+        if abs(k) < 1e-12:
+            continue
+        e = a_v * sd2 + g                       # effort at zero path acceleration
+        left = tau_max - (e if k > 0 else -e)
+        best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
+    return best
+
+
 def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotParams = DEFAULT,
                *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple[float, tuple]:
     """(deceleration of s the drives can give [per s^2], dq/ds) at s, moving at |s_dot| in ``direction``.
@@ -169,43 +222,151 @@ def path_brake(prim, s: float, s_dot: float, xe0, direction: float, p: RobotPara
     Along the path q(s): tau = M r s_dd + (M r' + V(q, r)) s_dot^2 + g, r = dq/ds
     (friction, which helps braking, is left out).  Braking is s_dd = -direction a;
     each drive may spend BRAKE_SHARE of the effort it has left after the
-    velocity and gravity terms, at either end of the payload range.
+    velocity and gravity terms, at either end of ``payloads`` [kg].
     """
-    q = _joints(prim, s, xe0, p)
-    if q is None:
-        return 0.0, (0.0, 0.0, 0.0)
-    r = solve_jacobian(q, prim.tangent(s, xe0, p), p)
-    eps = 1e-6
-    qa, qb = _joints(prim, s - eps, xe0, p), _joints(prim, s + eps, xe0, p)
-    if qa is None or qb is None:
+    r, terms = _brake_terms(prim, s, xe0, p, _payload_models(p, tuple(payloads)))
+    if terms is None:
         return 0.0, r
-    ra = solve_jacobian(qa, prim.tangent(s - eps, xe0, p), p)
-    rb = solve_jacobian(qb, prim.tangent(s + eps, xe0, p), p)
-    dr = tuple((rb[i] - ra[i]) / (2 * eps) for i in range(3))
-    sd2 = s_dot * s_dot
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
-    best = math.inf
-    for model in _payload_models(p, payloads):
-        m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
-        rows = ((m11, m12, m13), (m12, m22, m23), (m13, m23, m33))
-        g = model.gravity(q[0], q[1], q[2])
-        vg = model.bias(q[0], q[1], q[2], s3, c3, r[0], r[1], r[2], False)   # V(q, r) + g
-        for i in range(3):
-            mr = sum(rows[i][j] * r[j] for j in range(3))
-            mdr = sum(rows[i][j] * dr[j] for j in range(3))
-            k = -direction * mr                     # effort per unit of braking
-            if abs(k) < 1e-12:
-                continue
-            e = (mdr + vg[i] - g[i]) * sd2 + g[i]   # effort at zero path acceleration
-            left = p.tau_max[i] - (e if k > 0 else -e)
-            best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
-    return best, r
+    return _brake(terms, s_dot * s_dot, direction), r
 
 
 @lru_cache(maxsize=512)
 def _end_brake(prim, s_end: float, xe0: tuple, direction: float, p: RobotParams,
                *, payloads: tuple[float, float] = PAYLOAD_RANGE) -> float:
     return path_brake(prim, s_end, 0.0, xe0, direction, p, payloads=payloads)[0]
+
+
+#: Width of the path cells over which the guard bounds its braking terms [m or rad] (see
+#: _GuardedPrimitive.can_bind), and the margins of those bounds: each bound is the larger end
+#: value plus the change across the cell, times CELL_GROWTH, plus CELL_SLACK of the scale (the
+#: effort limit for efforts, the largest value of the kind at the cell's ends otherwise).
+CELL = 0.02
+CELL_GROWTH = 1.1
+CELL_SLACK = 0.01
+
+
+class _GuardedPrimitive:
+    """What the guard needs of one primitive from one start pose, kept while it runs: the
+    segment, the deceleration at its ends, the braking terms at the last s asked for (the
+    robust strategy guards twice from the same s in a period), and bounds of those terms over
+    cells of the segment, which tell when the guard cannot bind (:meth:`can_bind`)."""
+
+    __slots__ = ("prim", "xe0", "p", "payloads", "models", "s_lo", "s_hi", "end_brake",
+                 "s_last", "terms_last", "cells", "ends", "room_lo", "room_hi")
+
+    def __init__(self, prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]):
+        self.prim, self.xe0, self.p, self.payloads = prim, xe0, p, payloads
+        self.models = _payload_models(p, payloads)
+        self.s_lo, self.s_hi = path_interval(prim, xe0, p)
+        self.end_brake = {d: _end_brake(prim, self.s_hi if d > 0 else self.s_lo, xe0, d, p,
+                                        payloads=payloads) for d in (-1.0, 1.0)}
+        self.s_last = None
+        self.terms_last = None
+        self.cells: dict[int, tuple | None] = {}
+        self.ends: dict[int, tuple] = {}
+        # a measured joint's room to the nearer of its two limits is room_lo or room_hi less q
+        self.room_lo = tuple(p.q_min[i] + MARGIN[i] for i in range(3))
+        self.room_hi = tuple(p.q_max[i] - MARGIN[i] for i in range(3))
+
+    def terms(self, s: float):
+        """(dq/ds, braking terms) at s (see _brake_terms)."""
+        if s != self.s_last:
+            self.terms_last = _brake_terms(self.prim, s, self.xe0, self.p, self.models)
+            self.s_last = s
+        return self.terms_last
+
+    def _end(self, k: int) -> tuple:
+        """(dq/ds, braking terms) at the k-th cell boundary."""
+        hit = self.ends.get(k)
+        if hit is None:
+            s = min(self.s_lo + k * CELL, self.s_hi)
+            hit = self.ends[k] = _brake_terms(self.prim, s, self.xe0, self.p, self.models)
+        return hit
+
+    def _cell(self, k: int) -> tuple | None:
+        """Bounds over cell k, from the terms at its two ends: ((tau_max - |g|, |A|, |M r|) per
+        payload end and drive, |dq/ds| per joint), or None where an end has no terms."""
+        if k in self.cells:
+            return self.cells[k]
+        (ra, ta), (rb, tb) = self._end(k), self._end(k + 1)
+        bound = None
+        if ta is not None and tb is not None:
+            def over(a: float, b: float, scale: float) -> float:
+                return CELL_GROWTH * (max(abs(a), abs(b)) + abs(b - a)) + CELL_SLACK * scale
+
+            k_scale = max(max(abs(x[0]) for x in ta), max(abs(x[0]) for x in tb))
+            r_scale = max(max(abs(x) for x in ra), max(abs(x) for x in rb))
+            drives = tuple((tau - over(ga, gb, tau), over(aa, ab, tau), over(ka, kb, k_scale))
+                           for (ka, aa, ga, tau), (kb, ab, gb, _) in zip(ta, tb))
+            bound = (drives, tuple(over(ra[i], rb[i], r_scale) for i in range(3)))
+        self.cells[k] = bound
+        return bound
+
+    def can_bind(self, s_prev: float, s: float, s_dot: float, ds: float, s_dot_stick: float,
+                 direction: float, room: float, h: float, q) -> bool:
+        """False when guard_path surely returns the proposed step unchanged, from bounds alone.
+
+        Each drive's budget is at least BRAKE_SHARE (tau_max - |g| - |A| v^2) / |M r| (the
+        budget of path_brake, every term at its worst), and a lower bound of the deceleration
+        gives a lower bound of the cap (stop_speed grows with it).  The terms are bounded over
+        the cell of s_prev from their values at the cell's ends; near the segment's ends, where
+        the terms may be missing, and whenever the bound is not clear by a margin, this says True
+        and guard_path computes the cap itself.
+        """
+        if not (self.s_lo + 2 * _EPS <= s_prev <= self.s_hi - 2 * _EPS and self.s_lo <= s <= self.s_hi
+                and room > 0.0):
+            return True
+        cell = self._cell(int((s_prev - self.s_lo) // CELL))
+        if cell is None:
+            return True
+        drives, rates = cell
+        v = max(abs(s_dot), abs(s_dot_stick), abs(ds) / h)
+        v2 = v * v
+        a = self.end_brake[direction]
+        for free, a_v, k in drives:
+            left = free - a_v * v2
+            if left <= 0.0:
+                return True
+            a = min(a, BRAKE_SHARE * left / k)
+        if not a > 0.0:
+            return True
+        # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v h / 2 (see
+        # stop_speed), fits into each room; v a little above the speed, clear of any rounding
+        v = max(abs(s_dot), abs(ds) / h, abs(s_dot_stick) if s_dot_stick * direction > 0 else 0.0)
+        v *= 1.0 + 1e-6
+        stop = v * v / (2.0 * a) + 0.5 * v * h
+        if stop > room:
+            return True
+        for i in range(3):
+            if rates[i] > 0.0:          # (a joint that does not move along the path has no cap)
+                if stop * rates[i] > min(self.room_hi[i] - q[i], q[i] - self.room_lo[i]):
+                    return True
+        return False
+
+
+#: The guarded primitives by (primitive, start pose, parameters, payloads); a few at a time.
+_GUARDED: dict[tuple, _GuardedPrimitive] = {}
+_GUARDED_MAX = 64
+_LAST: list = [None]
+
+
+def _guarded(prim, xe0, p: RobotParams, payloads) -> _GuardedPrimitive:
+    """The guarded primitive of (prim, start pose xe0, p, payloads): the last one asked for
+    (a primitive is guarded step after step), else one from the table or a new one."""
+    g = _LAST[0]
+    if (g is not None and g.prim is prim and g.p is p and type(xe0) is tuple and g.xe0 == xe0
+            and type(payloads) is tuple and g.payloads == payloads):
+        return g
+    xe0 = (float(xe0[0]), float(xe0[1]), float(xe0[2]))
+    payloads = (float(payloads[0]), float(payloads[1]))
+    key = (prim, xe0, p, payloads)
+    g = _GUARDED.get(key)
+    if g is None:
+        if len(_GUARDED) >= _GUARDED_MAX:
+            _GUARDED.clear()
+        g = _GUARDED[key] = _GuardedPrimitive(prim, xe0, p, payloads)
+    _LAST[0] = g
+    return g
 
 
 def stop_speed(a: float, room: float, h: float) -> float:
@@ -261,17 +422,20 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     direction = 1.0 if (ds if ds != 0.0 else asked) > 0 else -1.0
     if asked * direction < 0:
         asked = ds / h
-    xe0 = tuple(float(v) for v in xe0)
-    s_lo, s_hi = path_interval(prim, xe0, p)
+    guarded = _guarded(prim, xe0, p, payloads)
+    s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
+    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q):
+        return lead, s, s_dot
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
-    a_rest, rates = path_brake(prim, s_prev, 0.0, xe0, direction, p, payloads=payloads)
-    a_rest = min(a_rest, _end_brake(prim, s_end, xe0, direction, p, payloads=payloads))
+    rates, terms = guarded.terms(s_prev)
+    a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction)
+    a_rest = min(a_rest, guarded.end_brake[direction])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
-    a = min(a_rest, path_brake(prim, s_prev, v, xe0, direction, p, payloads=payloads)[0])
+    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction))
     cap = min(stop_speed(a, room, h), measured_cap(q, rates, direction, a, h, p))
     stick_towards_end = s_dot_stick * direction > 0
     if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi
