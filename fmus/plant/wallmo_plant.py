@@ -40,6 +40,11 @@ def variables(core) -> tuple[Var, ...]:
         Var("x", "Real", "output", "Tool (panel top) x in the base frame", "m"),
         Var("y", "Real", "output", "Tool (panel top) y in the base frame", "m"),
         Var("theta", "Real", "output", "Panel angle, 0 = vertical", "rad"),
+        # last, so that the value references of the variables before it stay as they were
+        Var("setpoint_mode", "Integer", "parameter", "How the drives take the speed references "
+            "qd_ref1..3 received at each communication point: " + ", ".join(
+                f"{i} {cls.name} ({cls.summary})" for i, cls in sorted(core.drives.SETPOINT_MODES.items())),
+            None, min(core.drives.SETPOINT_MODES), max(core.drives.SETPOINT_MODES)),
     ]
     return tuple(out)
 
@@ -68,6 +73,7 @@ class WallMoPlant(CoreStateSlave):
         self.q1_0, self.q2_0, self.q3_0 = (float(v) for v in install.q0)
         self.payload = float(install.payload)
         self.h_int = float(install.h_int)
+        self.setpoint_mode = int(install.setpoint_mode)
         self.qd_ref1 = self.qd_ref2 = self.qd_ref3 = 0.0
         self._declare()
 
@@ -75,7 +81,7 @@ class WallMoPlant(CoreStateSlave):
         """A core Plant from the current parameter values (raises ValueError on bad ones,
         including a start pose the drives cannot hold against gravity)."""
         plant = self._core.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload,
-                                       h_int=self.h_int)
+                                       h_int=self.h_int, setpoint=int(self.setpoint_mode))
         problem = self._core.limits.hold_problem(plant.q, plant.p)
         if problem:
             raise ValueError(problem)

@@ -119,3 +119,53 @@ def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
     elif tau3 < -t3:
         n3, tau3 = -1, -t3
     return qdd, (tau1, tau2, tau3), (n1, n2, n3)
+
+
+# ---------------------------------------------------------------------------
+# setpoint modes: how a drive turns the speed setpoints it receives at the communication
+# points into the reference its PID follows in between
+
+
+class HeldSetpoint:
+    """The paper's drive: the setpoint received at a communication point is held over the
+    step (a zero-order hold), so the reference steps at every communication point."""
+
+    id = 0
+    name = "held"
+    summary = "held over the step, the paper's drives"
+
+    @staticmethod
+    def at(r_prev: tuple, r: tuple, frac: float) -> tuple:
+        """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r: r."""
+        return r
+
+
+class InterpolatedSetpoint:
+    """A cyclic-synchronous drive: the reference moves linearly from the previous setpoint to
+    the one just received over the step, as a servo drive in cyclic synchronous velocity mode
+    interpolates between the setpoints of its bus cycle (one step of delay, no steps)."""
+
+    id = 1
+    name = "interpolated"
+    summary = "interpolated linearly from the previous one over the step, as cyclic-synchronous servo drives do"
+
+    @staticmethod
+    def at(r_prev: tuple, r: tuple, frac: float) -> tuple:
+        """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r."""
+        return (r_prev[0] + frac * (r[0] - r_prev[0]), r_prev[1] + frac * (r[1] - r_prev[1]),
+                r_prev[2] + frac * (r[2] - r_prev[2]))
+
+
+#: The setpoint modes by id (the plant FMU's ``setpoint_mode`` parameter).
+SETPOINT_MODES = {cls.id: cls for cls in (HeldSetpoint, InterpolatedSetpoint)}
+#: The default mode, the paper's held setpoint.
+HELD = HeldSetpoint.id
+
+
+def setpoint_mode(mode: int | str):
+    """The setpoint mode class for an id of SETPOINT_MODES or its name; ValueError otherwise."""
+    for cls in SETPOINT_MODES.values():
+        if mode == cls.name or (isinstance(mode, int) and not isinstance(mode, bool) and mode == cls.id):
+            return cls
+    raise ValueError(f"setpoint mode {mode!r} unknown; allowed: "
+                     + ", ".join(f"{i} ({c.name})" for i, c in SETPOINT_MODES.items()))

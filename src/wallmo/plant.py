@@ -22,7 +22,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .drives import solve_drives
+from .drives import HELD, setpoint_mode, solve_drives
 from .dynamics import arm_model
 from .kinematics import check_joint_limits, forward
 from .params import DEFAULT, RobotParams
@@ -55,7 +55,7 @@ class Plant(Stateful):
              Field("_signs", int, 3), Field("_locked", bool, 3))
 
     def __init__(self, q0: Sequence[float], payload: float | None = None, h_int: float = 1e-3,
-                 params: RobotParams = DEFAULT):
+                 params: RobotParams = DEFAULT, setpoint: int | str = HELD):
         if payload is not None:
             params = params.with_payload(payload)
         if not (isinstance(h_int, (int, float)) and math.isfinite(h_int) and h_int > 0):
@@ -63,6 +63,7 @@ class Plant(Stateful):
         if h_int > H_INT_MAX:
             raise ValueError(f"h_int = {h_int:.6g} s is larger than {H_INT_MAX} s, "
                              f"the largest internal step at which the plant integrates stably")
+        self.setpoint = setpoint_mode(setpoint)
         q0 = tuple(float(v) for v in q0)
         if len(q0) != 3:
             raise ValueError(f"q0 must have 3 joint values, got {len(q0)}")
@@ -106,16 +107,18 @@ class Plant(Stateful):
         Raises ValueError (leaving the plant as it was) for a step :func:`substeps` refuses.
         """
         n = substeps(h, self.h_int)
-        r1, r2, r3 = float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2])
+        r = r1, r2, r3 = float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2])
         hs = h / n
-        p1, p2, p3 = self._r_prev
-        self._r = (r1, r2, r3)
+        r_prev = p1, p2, p3 = self._r_prev
         self._set_rdot(((r1 - p1) / h, (r2 - p2) / h, (r3 - p3) / h))
-        for _ in range(n):
+        at = self.setpoint.at
+        for j in range(n):
+            refs = at(r_prev, r, j / n), at(r_prev, r, (j + 0.5) / n), at(r_prev, r, (j + 1) / n)
+            self._r = refs[0]
             self._set_locks(self._stop_locks())
-            self._rk4(hs)
+            self._rk4(hs, refs)
             self._clamp()
-        self._r_prev = self._r
+        self._r = self._r_prev = r
         self.t += h
         self._update_outputs()
 
@@ -157,11 +160,15 @@ class Plant(Stateful):
             w1, v2, w3 = (0.0 if lk1 else w1), (0.0 if lk2 else v2), (0.0 if lk3 else w3)
         return (w1, v2, w3, qdd[0], qdd[1], qdd[2], e1, e2, e3), tau, signs
 
-    def _rk4(self, hs: float) -> None:
+    def _rk4(self, hs: float, refs) -> None:
+        """One RK4 substep of hs [s]; refs: the speed reference at its start, middle and end."""
         x0, x1, x2, x3, x4, x5, x6, x7, x8 = x = self._x
         deriv = self._deriv
         h2 = 0.5 * hs
+        r_start, r_mid, r_end = refs
+        self._r = r_start
         k1 = deriv(x)[0]
+        self._r = r_mid
         a0, a1, a2, a3, a4, a5, a6, a7, a8 = k1
         k2 = deriv((x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3, x4 + h2 * a4,
                     x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, x8 + h2 * a8))[0]
@@ -169,6 +176,7 @@ class Plant(Stateful):
         k3 = deriv((x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3, x4 + h2 * b4,
                     x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, x8 + h2 * b8))[0]
         c0, c1, c2, c3, c4, c5, c6, c7, c8 = k3
+        self._r = r_end
         k4 = deriv((x0 + hs * c0, x1 + hs * c1, x2 + hs * c2, x3 + hs * c3, x4 + hs * c4,
                     x5 + hs * c5, x6 + hs * c6, x7 + hs * c7, x8 + hs * c8))[0]
         d0, d1, d2, d3, d4, d5, d6, d7, d8 = k4

@@ -38,6 +38,7 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any, Callable
 
+from .drives import HELD, SETPOINT_MODES
 from .joystick import Profile
 from .kinematics import check_joint_limits, forward
 from .operator import REACTION_DELAY, REACTION_DELAY_MAX, Operator
@@ -94,7 +95,9 @@ class Scenario:
     control period [s]; ``profile`` the joystick; ``targets`` extra
     scenario values (e.g. rail positions) for checks and summaries;
     ``operator`` an operator in the loop who works the stick instead of
-    ``profile`` (which then only holds the stick at rest), or None.
+    ``profile`` (which then only holds the stick at rest), or None;
+    ``setpoint_mode`` how the plant's drives take their speed setpoints
+    (:data:`wallmo.drives.SETPOINT_MODES`: 0 held over the step, the paper's; 1 interpolated).
     """
 
     name: str
@@ -107,6 +110,7 @@ class Scenario:
     h_int: float = STEP
     targets: dict[str, float] = field(default_factory=dict)
     operator: OperatorTask | None = None
+    setpoint_mode: int = HELD
 
     def stick(self):
         """A fresh joystick for one run: ``start(t0)`` and ``step(t, h, pose)`` give
@@ -142,7 +146,8 @@ def _ramp_profile(mode: int, ramp: float, alpha: float, knob: float, stop_time: 
 
 def _single(name: str, mode: int, s_max_default: float, q0=LIFT_Q0, payload=DEFAULT.m3,
             s_max: float | None = None, step=STEP, stop_time=0.25, ramp=0.2, alpha=1.0,
-            knob=1.0, h_int: float | None = None, hold: float | None = None) -> Scenario:
+            knob=1.0, h_int: float | None = None, hold: float | None = None,
+            setpoint_mode: int = HELD) -> Scenario:
     speeds = list(OPERATOR_S_MAX)
     if mode:
         speeds[mode - 1] = s_max_default if s_max is None else float(s_max)
@@ -151,7 +156,8 @@ def _single(name: str, mode: int, s_max_default: float, q0=LIFT_Q0, payload=DEFA
     if hold is not None and not (math.isfinite(hold) and hold >= 0):
         raise ValueError(f"{name}: hold = {hold!r} s must be >= 0 s (or None: the stick stays deflected)")
     return Scenario(name, q0, _ramp_profile(mode, ramp, alpha, knob, stop_time, hold), tuple(speeds),
-                    float(payload), float(stop_time), float(step), _h_int(step, h_int))
+                    float(payload), float(stop_time), float(step), _h_int(step, h_int),
+                    setpoint_mode=int(setpoint_mode))
 
 
 def _ramp_builder(name: str, mode: int, s_max_default: float, stop_time: float, doc: str):
@@ -187,7 +193,7 @@ def _stroke(t: float, mode: int, distance: float, speed: float, ramp: float, pau
 def install(q0=INSTALL_Q0, payload=DEFAULT.m3, s_max=OPERATOR_S_MAX, step=STEP,
             rail_x=INSTALL_RAIL_X, seat_y=INSTALL_SEAT_Y, ramp=INSTALL_RAMP,
             pause=INSTALL_PAUSE, stop_time: float | None = None,
-            h_int: float | None = None) -> Scenario:
+            h_int: float | None = None, setpoint_mode: int = HELD) -> Scenario:
     """Fig. 5: Move under the top rail, Slide in until vertical, Lift into the bottom rail.
 
     The stick profile is computed from the start pose and the rail
@@ -219,15 +225,16 @@ def install(q0=INSTALL_Q0, payload=DEFAULT.m3, s_max=OPERATOR_S_MAX, step=STEP,
     targets = {"rail_x": float(rail_x), "seat_y": float(seat_y), "theta": 0.0,
                "slide_y": y_slid}
     return Scenario("install", q0, profile, s_max, float(payload), stop, float(step),
-                    _h_int(step, h_int), targets)
+                    _h_int(step, h_int), targets, setpoint_mode=int(setpoint_mode))
 
 
 def operator(q0=INSTALL_Q0, payload=DEFAULT.m3, s_max=FULL_STICK_S_MAX, step=STEP,
              rail_x=INSTALL_RAIL_X, seat_y=INSTALL_SEAT_Y, reaction_delay=REACTION_DELAY,
-             stop_time: float | None = None, h_int: float | None = None) -> Scenario:
+             stop_time: float | None = None, h_int: float | None = None,
+             setpoint_mode: int = HELD) -> Scenario:
     """Fig. 5's install with an operator in the loop (:mod:`wallmo.operator`) at full stick speeds;
     by default the run lasts half the open-loop install's time."""
-    base = install(q0, payload, s_max, step, rail_x, seat_y, h_int=h_int)
+    base = install(q0, payload, s_max, step, rail_x, seat_y, h_int=h_int, setpoint_mode=setpoint_mode)
     stop = install().stop_time / 2 if stop_time is None else float(stop_time)
     rest = Profile.from_rows([(0.0, 1, 0.0, 1.0), (stop, 1, 0.0, 1.0)], source="<operator at rest>")
     Operator(rail_x, seat_y, base.s_max, reaction_delay)        # refuses bad values now
@@ -279,6 +286,8 @@ PARAMETER_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
     "rail_x": ("a number [m]", _number()),
     "seat_y": ("a number [m]", _number()),
     "pause": ("a number >= 0 [s]", _number(0.0)),
+    "setpoint_mode": ("a drive setpoint mode: " + ", ".join(f"{i} ({c.name})" for i, c in SETPOINT_MODES.items()),
+                      lambda v: isinstance(v, int) and not isinstance(v, bool) and v in SETPOINT_MODES),
     "reaction_delay": (f"a number in [0, {REACTION_DELAY_MAX:g}] [s]", _number(0.0, REACTION_DELAY_MAX)),
 }
 

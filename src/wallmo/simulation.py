@@ -52,7 +52,7 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
     :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
     h = sc.step
     n = int(round(sc.stop_time / h))
-    plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int)
+    plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int, setpoint=sc.setpoint_mode)
     ctrl = Controller(strategy, s_max=sc.s_max, **controller)
     out = np.zeros(n + 1, DTYPE)
     stick = sc.stick()
