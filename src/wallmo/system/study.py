@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import analysis, scenarios, simulation
 from ..controller import STRATEGY_IDS
+from ..drives import HELD, SETPOINT_MODES
 from ..kinematics import forward
 from ..limits import BRAKE_SHARE, LOAD_MAX, MARGIN, path_brake, stop_speed
 from ..prediction import JACOBI_DELAY
@@ -110,14 +111,15 @@ def run_study(ssp, payloads=PAYLOADS, strategies=STRATEGY_NAMES,
     return rows, results, bounds
 
 
-def robustness_grid(payloads=GRID_PAYLOADS, strategy: str = "robust") -> list[dict[str, Any]]:
-    """Every case, plus Slide and Move at lower speeds, over the payload grid (core simulation)."""
+def robustness_grid(payloads=GRID_PAYLOADS, strategy: str = "robust", **params) -> list[dict[str, Any]]:
+    """Every case, plus Slide and Move at lower speeds, over the payload grid (core simulation);
+    ``params``: further scenario parameters of every case."""
     bounds = time_optimal_bounds(payloads)
     rows = []
     for m in payloads:
         extra = [StudyCase(p, d, v, float(m)) for p, v in GRID_EXTRA for d in (1, -1)]
         for case in cases([m]) + extra:
-            data = simulation.simulate_scenario(case.scenario(bounds[float(m)]["free"]), strategy)
+            data = simulation.simulate_scenario(case.scenario(bounds[float(m)]["free"], **params), strategy)
             rows.append(evaluate(case, data, bounds[float(m)]))
     return rows
 
@@ -166,10 +168,10 @@ def install_full_speed(ssp, strategies=STRATEGY_NAMES) -> list[dict[str, Any]]:
     return rows
 
 
-def lift_bound_rows(ssp, rows, payloads=BOUND_PAYLOADS, strategy: str = "robust"
+def lift_bound_rows(ssp, rows, payloads=BOUND_PAYLOADS, strategy: str = "robust", **params
                     ) -> list[dict[str, Any]]:
     """Robust's Lift up at BOUND_SPEED per payload against both bounds: the study's row where it
-    ran the case, else a run on the SSP."""
+    ran the case, else a run on the SSP; ``params``: further scenario parameters of the runs."""
     bounds = time_optimal_bounds([m for m in payloads if not _by(
         rows, case=StudyCase("lift", 1, BOUND_SPEED, float(m)).name, payload_kg=float(m), strategy=strategy)])
     out = []
@@ -180,9 +182,29 @@ def lift_bound_rows(ssp, rows, payloads=BOUND_PAYLOADS, strategy: str = "robust"
             out.append(done[0])
             continue
         b = bounds[case.payload]
-        row = evaluate(case, run_fmpy(ssp, case.primitive, strategy, **case.params(b["free"])).data, b)
+        row = evaluate(case, run_fmpy(ssp, case.primitive, strategy, **case.params(b["free"], **params)).data, b)
         row["strategy"] = strategy
         out.append(row)
+    return out
+
+
+def setpoint_modes(ssp, rows, grid, strategy: str = "robust") -> list[dict[str, Any]]:
+    """Per drive setpoint mode (wallmo.drives.SETPOINT_MODES): robust's Lift against the bounds
+    (lift_bound_rows), its worst case over the study (SSP) and over the robustness grid (core).
+    The held mode is the study's own (``rows``, ``grid``)."""
+    out = []
+    for mode, cls in SETPOINT_MODES.items():
+        if mode == HELD:
+            study_rows = _by(rows, strategy=strategy)
+            grid_rows = grid
+            lift = lift_bound_rows(ssp, rows, strategy=strategy)
+        else:
+            bounds = time_optimal_bounds(PAYLOADS)
+            study_rows = [evaluate(c, run_fmpy(ssp, c.primitive, strategy, **c.params(
+                bounds[c.payload]["free"], setpoint_mode=mode)).data, bounds[c.payload]) for c in cases()]
+            grid_rows = robustness_grid(strategy=strategy, setpoint_mode=mode)
+            lift = lift_bound_rows(ssp, [], strategy=strategy, setpoint_mode=mode)
+        out.append({"mode": mode, "name": cls.name, "lift": lift, "study": study_rows, "grid": grid_rows})
     return out
 
 
@@ -303,7 +325,8 @@ def report(rows, results, bounds, grid, install, effort, figures, elapsed: float
            bound_rows: list[dict[str, Any]] | None = None,
            operator_rows: list[dict[str, Any]] | None = None,
            operator_figures: list[Path] | None = None,
-           steps: list[dict[str, Any]] | None = None) -> str:
+           steps: list[dict[str, Any]] | None = None,
+           modes: list[dict[str, Any]] | None = None) -> str:
     """The text of docs/results.md: one function per section."""
     out = _report_intro(elapsed)
     out += _report_summary(rows, grid, bound_rows)
@@ -311,6 +334,8 @@ def report(rows, results, bounds, grid, install, effort, figures, elapsed: float
     out += _report_lift_times(rows, bounds, effort)
     if bound_rows:
         out += _report_safe_bound(bound_rows)
+    if modes:
+        out += _report_setpoint_modes(modes)
     if scenario_lift:
         out += _report_lift_scenario(rows, bounds, scenario_lift)
     out += _report_install(install)
@@ -495,6 +520,46 @@ def _report_install(install) -> list[str]:
     ]
 
 
+def _report_setpoint_modes(modes: list[dict[str, Any]]) -> list[str]:
+    """Robust's Lift time and path per drive setpoint mode."""
+    from .. import pathspeed
+
+    table, worst = [], []
+    for m in modes:
+        for r in m["lift"]:
+            table.append([m["name"], r["payload_kg"], r["lift_time_s"] / r["time_ratio_safe"], r["lift_time_s"],
+                          r["time_ratio_safe"], r["path_error_mm"], r["end_stop_s"]])
+        for where, rs in (("study (SSP)", m["study"]), ("grid (core)", m["grid"])):
+            bad = max(rs, key=lambda r: r["path_error_mm"])
+            worst.append([m["name"], where, len(rs), bad["path_error_mm"], f"{bad['case']} {bad['payload_kg']:g} kg",
+                          sum(r["end_stop_s"] > 0 for r in rs), max(r["switches_per_s"] for r in rs),
+                          sum(not r["ok"] or r["path_error_mm"] > PATH_ERROR_STRETCH_MM for r in rs)])
+    return [
+        "### Drive setpoint modes",
+        "",
+        "The plant's `setpoint_mode` (`wallmo.drives.SETPOINT_MODES`, default 0): **held**, the paper's "
+        "drives, hold each speed setpoint over the communication step, so the reference steps at every "
+        "communication point and the drive's effort ramps inside the step to its peak at the step's end, "
+        "the value the controller sees (90 kg: 0.87 to 0.99 of joint 1's limit within each step while "
+        "robust accelerates); **interpolated** drives move the reference linearly from the previous "
+        "setpoint to the new one over the step, as servo drives in cyclic synchronous velocity mode do, so "
+        "the effort stays nearly constant inside the step and the effort the controller keeps within "
+        f"{pathspeed.DEFAULT_TUNING.rho:g} of the limit is the effort the drive gives. The controller is the same "
+        "(it does not know the mode). Robust's Lift up at "
+        f"{BOUND_SPEED:g} m/s on the SSP against the safe bound (goal {TIME_STRETCH:g}x):",
+        "",
+        _table(["setpoint mode", "payload [kg]", "t*_safe [s]", "robust t [s]", "robust t/t*_safe",
+                "path error [mm]", "end stop [s]"], table),
+        "",
+        "Robust's worst case per mode (`failing` counts cases above the stretch path error of "
+        f"{PATH_ERROR_STRETCH_MM:g} mm or failing a goal of the summary):",
+        "",
+        _table(["setpoint mode", "cases", "n", "max path error [mm]", "where", "with end stop",
+                "max switches in 1 s", "failing"], worst),
+        "",
+    ]
+
+
 def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
     """Robust's Lift against the free and the safe bound."""
     from . import time_optimal as to
@@ -625,6 +690,9 @@ def run_all(ssp, out_dir, progress: Callable[[str], None] | None = None) -> list
         progress("install with an operator in the loop")
     operator_rows, operator_results = operator_install(ssp)
     operator_figures = write_operator_plots(operator_results, fig_dir)
+    if progress:
+        progress("drive setpoint modes")
+    modes = setpoint_modes(ssp, rows, grid)
     md.write_text(report(rows, results, bounds, grid, install, effort, figures, time.time() - t0,
-                         scenario_lift, bound_rows, operator_rows, operator_figures, steps))
+                         scenario_lift, bound_rows, operator_rows, operator_figures, steps, modes))
     return [md, csv_path, *figures, *operator_figures]
