@@ -238,3 +238,23 @@ def test_plant_alone_converges_first_order_in_the_communication_step(built):
         orders = [math.log2(coarse / fine) for fine, coarse in zip(diffs, diffs[1:])]
         print(f"plant alone {f}: |y(2h) - y(h)| = {['%.3g' % d for d in diffs]}, orders {['%.3f' % p for p in orders]}")
         assert all(0.9 <= p <= 1.1 for p in orders), (f, orders)
+
+
+def test_plant_setpoint_mode_is_a_documented_parameter_and_changes_the_drives(built, core):
+    """setpoint_mode: Integer parameter 0 (held, the default) .. 1 (interpolated), described; the
+    FMU run with 1 is the core plant interpolating its setpoint, and differs from the held one."""
+    md = read_model_description(str(built["WallMoPlant"]))
+    v = {x.name: x for x in md.modelVariables}["setpoint_mode"]
+    assert (v.type, v.causality, v.variability, v.start) == ("Integer", "parameter", "fixed", "0")
+    assert (v.min, v.max) == ("0", "1")
+    assert "0 held" in v.description and "1 interpolated" in v.description
+    runs = {}
+    for mode in (0, 1):
+        res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.05, output_interval=H,
+                           start_values={"setpoint_mode": mode, "qd_ref3": 0.005})
+        plant = core.plant.Plant(core.scenarios.get("install").q0, setpoint=mode)
+        for _ in range(3):          # fmpy's result rows from t = 0, the input set from the start
+            plant.step((0.0, 0.0, 0.005), H)
+        assert res["q3"][3] == pytest.approx(plant.q[2], abs=1e-12)
+        runs[mode] = res
+    assert np.abs(runs[1]["q3"] - runs[0]["q3"]).max() > 1e-7

@@ -36,8 +36,8 @@ STRATEGY_NAMES = tuple(STRATEGY_IDS)
 #: bound (goal, stretch), leader switches in any one second.
 PATH_ERROR_GOAL_MM = scenarios.POSITION_TOLERANCE * 1e3
 PATH_ERROR_STRETCH_MM = 0.5
-TIME_GOAL = 1.10
-TIME_STRETCH = 1.05
+TIME_GOAL = 1.05
+TIME_STRETCH = 1.02
 SWITCH_GOAL_PER_S = 5
 #: Payloads of the robustness grid [kg] and its extra speeds (Slide [rad/s], Move [m/s]).
 GRID_PAYLOADS = tuple(float(m) for m in range(40, 131, 5))
@@ -546,7 +546,7 @@ def _report_setpoint_modes(modes: list[dict[str, Any]]) -> list[str]:
         "the effort stays nearly constant inside the step and the effort the controller keeps within "
         f"{pathspeed.DEFAULT_TUNING.rho:g} of the limit is the effort the drive gives. The controller is the same "
         "(it does not know the mode). Robust's Lift up at "
-        f"{BOUND_SPEED:g} m/s on the SSP against the safe bound (goal {TIME_STRETCH:g}x):",
+        f"{BOUND_SPEED:g} m/s on the SSP against the safe bound (goal {TIME_GOAL:g}x, stretch {TIME_STRETCH:g}x):",
         "",
         _table(["setpoint mode", "payload [kg]", "t*_safe [s]", "robust t [s]", "robust t/t*_safe",
                 "path error [mm]", "end stop [s]"], table),
