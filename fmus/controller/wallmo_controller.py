@@ -53,6 +53,12 @@ def variables(core) -> tuple[Var, ...]:
         Var("y_ref", "Real", "output", "Reference tool y", "m"),
         Var("theta_ref", "Real", "output", "Reference panel angle", "rad"),
         Var("lead", "Integer", "output", "Who limits the path speed: 0 joystick, 1-3 the joint that leads"),
+        # last, so that the value references of the variables before it stay as they were
+        Var("setpoint_mode", "Integer", "parameter", "Setpoint mode of the drives commanded (the plant's "
+            "setpoint_mode): " + ", ".join(f"{i} {cls.name}" for i, cls in sorted(core.drives.SETPOINT_MODES.items()))
+            + "; for interpolating drives each reference is sent half a step ahead (extrapolated from the "
+            "last two), where the drive's ramp has its mean", None,
+            min(core.drives.SETPOINT_MODES), max(core.drives.SETPOINT_MODES)),
     ]
     return tuple(out)
 
@@ -70,6 +76,7 @@ class WallMoController(CoreStateSlave):
         self.s_max_move, self.s_max_slide, self.s_max_lift = (float(v) for v in install.s_max)
         self.Kp_x, self.Kp_y, self.Kp_theta = (float(v) for v in self._core.params.DEFAULT.kp_os)
         self.delay_steps = self._core.prediction.JACOBI_DELAY
+        self.setpoint_mode = int(install.setpoint_mode)
         self.mode = 0
         self.alpha = self.knob = 0.0
         self.q1 = self.q2 = self.q3 = 0.0
@@ -83,7 +90,8 @@ class WallMoController(CoreStateSlave):
         return self._core.controller.Controller(
             strategy=int(self.strategy),
             s_max=(self.s_max_move, self.s_max_slide, self.s_max_lift),
-            kp=(self.Kp_x, self.Kp_y, self.Kp_theta), delay=int(self.delay_steps))
+            kp=(self.Kp_x, self.Kp_y, self.Kp_theta), delay=int(self.delay_steps),
+            setpoint_mode=int(self.setpoint_mode))
 
     def _publish(self, ctrl) -> None:
         """Copy the controller's outputs to the output attributes."""

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from .drives import HELD
 from .kinematics import forward, solve_jacobian
 from .params import DEFAULT, RobotParams
 from .prediction import JACOBI_DELAY, Predictor
@@ -62,6 +63,8 @@ class Controller(Stateful):
             (:mod:`wallmo.prediction`): from a measurement to the start of the hold of the
             reference computed from it, 1 under Jacobi coupling (fmpy, libcosim), 0 under
             Gauss-Seidel; None acts on the measurements as they are (no compensation).
+        setpoint_mode: the setpoint mode of the drives commanded (the plant's,
+            :data:`wallmo.drives.SETPOINT_MODES`), which the compensation allows for.
 
     Outputs after :meth:`step`: ``qd_ref`` (3-tuple [rad/s, m/s, rad/s]),
     ``s``, ``s_dot``, ``x_ref``, ``y_ref``, ``theta_ref``, ``lead`` (0 the
@@ -77,7 +80,7 @@ class Controller(Stateful):
 
     def __init__(self, strategy: int | str = "nominal", s_max: Sequence[float] = OPERATOR_S_MAX,
                  kp: Sequence[float] | None = None, params: RobotParams = DEFAULT,
-                 delay: int | None = JACOBI_DELAY):
+                 delay: int | None = JACOBI_DELAY, setpoint_mode: int | str = HELD):
         law = STRATEGIES[STRATEGY_IDS[strategy_name(strategy)]]
         s_max = tuple(float(v) for v in s_max)
         if len(s_max) != 3 or not all(math.isfinite(v) and v >= 0 for v in s_max):
@@ -91,7 +94,7 @@ class Controller(Stateful):
         self.p = params
         self.compensate = delay is not None
         self.delay = JACOBI_DELAY if delay is None else delay
-        self.predictor = Predictor(self.delay, params)
+        self.predictor = Predictor(self.delay, params, setpoint_mode)
         self.strategy: Strategy = law(params, self.delay)
         self.reset()
 

@@ -133,6 +133,9 @@ class HeldSetpoint:
     id = 0
     name = "held"
     summary = "held over the step, the paper's drives"
+    #: How far [steps] the setpoint is sent ahead so that the drive's mean reference over the
+    #: step is the speed asked for: a held setpoint is its own mean.
+    ahead = 0.0
 
     @staticmethod
     def at(r_prev: tuple, r: tuple, frac: float) -> tuple:
@@ -148,6 +151,9 @@ class InterpolatedSetpoint:
     id = 1
     name = "interpolated"
     summary = "interpolated linearly from the previous one over the step, as cyclic-synchronous servo drives do"
+    #: The ramp's mean over the step is the mean of the two setpoints, half a step behind the new
+    #: one: a controller sends its setpoints extrapolated by half a step.
+    ahead = 0.5
 
     @staticmethod
     def at(r_prev: tuple, r: tuple, frac: float) -> tuple:

@@ -33,6 +33,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
+from .drives import HELD, setpoint_mode
 from .params import DEFAULT, RobotParams
 from .state import Field, Stateful
 
@@ -58,18 +59,22 @@ class Predictor(Stateful):
         delay: communication steps from a measurement to the start of the hold
             of the reference computed from it, 0 to :data:`MAX_DELAY`.
         params: the joint ranges (a joint at an end stop has no lag to learn).
+        setpoint: the setpoint mode of the drives (:data:`wallmo.drives.SETPOINT_MODES`): an
+            interpolating drive's reference over a step has the mean of the last two setpoints, so
+            each setpoint is sent ``ahead`` = 1/2 step extrapolated from the last two speeds asked for.
     """
 
     #: the speeds asked for, newest first; each drive's lag; the last measured joints and their step
     STATE = (Field("asked", float, 3 * _KEPT), Field("lag", float, 3), Field("q_seen", float, 3),
              Field("h_seen"))
 
-    def __init__(self, delay: int = JACOBI_DELAY, params: RobotParams = DEFAULT):
+    def __init__(self, delay: int = JACOBI_DELAY, params: RobotParams = DEFAULT, setpoint: int | str = HELD):
         if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= MAX_DELAY:
             raise ValueError(f"delay = {delay!r} must be a whole number of communication steps "
                              f"in [0, {MAX_DELAY}]")
         self.delay = delay
         self.p = params
+        self.ahead = setpoint_mode(setpoint).ahead
         self.reset()
 
     def reset(self) -> None:
@@ -123,8 +128,14 @@ class Predictor(Stateful):
         self.lag = (lag[0], lag[1], lag[2])
 
     def reference(self, qd_asked: Sequence[float]) -> Vec:
-        """The reference to send for the joint speeds ``qd_asked``: each drive's lag added.
-        Keeps the speeds asked for."""
+        """The reference to send for the joint speeds ``qd_asked``: each drive's lag added, and
+        sent ``ahead`` of the drive's interpolation.  Keeps the speeds asked for."""
+        last = self.asked
         self.asked = tuple(float(v) for v in qd_asked) + self.asked[:-3]
         lag = self.lag
-        return (qd_asked[0] + lag[0], qd_asked[1] + lag[1], qd_asked[2] + lag[2])
+        ref = (qd_asked[0] + lag[0], qd_asked[1] + lag[1], qd_asked[2] + lag[2])
+        if self.ahead:
+            k = self.ahead
+            ref = (ref[0] + k * (qd_asked[0] - last[0]), ref[1] + k * (qd_asked[1] - last[1]),
+                   ref[2] + k * (qd_asked[2] - last[2]))
+        return ref

@@ -53,7 +53,7 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
     h = sc.step
     n = int(round(sc.stop_time / h))
     plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int, setpoint=sc.setpoint_mode)
-    ctrl = Controller(strategy, s_max=sc.s_max, **controller)
+    ctrl = Controller(strategy, s_max=sc.s_max, setpoint_mode=sc.setpoint_mode, **controller)
     out = np.zeros(n + 1, DTYPE)
     stick = sc.stick()
     joy = stick.start(0.0)

@@ -118,7 +118,7 @@ def scenario_values(name: str, core=None, **params: Any) -> dict[str, Any]:
     values: dict[str, Any] = {f"plant.q{i + 1}_0": float(sc.q0[i]) for i in range(3)}
     values["plant.payload"] = float(sc.payload)
     values["plant.h_int"] = float(sc.h_int)
-    values["plant.setpoint_mode"] = int(sc.setpoint_mode)
+    values["plant.setpoint_mode"] = values["controller.setpoint_mode"] = int(sc.setpoint_mode)
     for key, v in zip(("move", "slide", "lift"), sc.s_max):
         values[f"controller.s_max_{key}"] = float(v)
     if sc.operator is not None:

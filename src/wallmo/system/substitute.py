@@ -114,7 +114,7 @@ def substituted_ssp(ssp: str | os.PathLike, fmus: Mapping[str, Path], out: str |
 
 #: Parameters that choose one of our components' built-in behaviours: a substitute without
 #: them has its own (its own control law; its own stick, e.g. a recorded session).
-OUR_CHOICES = ("controller.strategy", "joystick.scenario", "plant.setpoint_mode")
+OUR_CHOICES = ("controller.strategy", "joystick.scenario", "plant.setpoint_mode", "controller.setpoint_mode")
 
 
 def has_variable(fmus: Mapping[str, Path], component: str, name: str) -> bool:
