@@ -26,7 +26,9 @@ saturation:
 * magnitude growth: |sdd| grows at most GROWTH times per step (from SEED),
   which identifies the models before the first effort can reach a limit;
 * relaxation: while a bound is active, sdd moves only ETA of the way to a
-  larger bound in one step;
+  larger bound that is more than one jerk step (below) away: a bound that jumps
+  (accelerate to brake, a joint taking over) is approached gently, one that
+  moves with the path speed is followed;
 * jerk: once the bounds are known, sdd moves at most KAPPA * (hi - lo) per step, and it
   eases off in time to meet the joystick's speed without passing it.
 
@@ -63,7 +65,7 @@ class RobustTuning:
     q_b: float = 0.01           #: random walk of b_i per step, relative to tau_max
     r: float = 0.003            #: effort measurement noise, relative to tau_max
     k_normal: float = 25.0      #: gain on the pose error across the path after a saturation [1/s]
-    dwell: int = 10             #: steps a new limiting joint must persist before ``lead`` shows it
+    dwell: float = 0.02         #: time [s] a new limiting joint must persist before ``lead`` shows it
     tie: float = 0.05           #: ``lead`` keeps its joint while that joint's bound is this close (relative)
 
 
@@ -181,14 +183,14 @@ class RobustPathSpeed(Stateful):
     After :meth:`step`: ``free`` (the joystick's path speed was followed
     exactly), ``lead`` (0 the joystick sets the path speed, 1-3 the joint
     whose effort bound is active, shown once it has persisted ``dwell``
-    steps) and ``recovering`` (a drive has saturated since the
+    seconds) and ``recovering`` (a drive has saturated since the
     primitive started: the controller then corrects the pose error across
     the path with ``tuning.k_normal``).
     """
 
     STATE = (Field("joints", JointEffortConstraint, 3), Field("sdd", float, MAX_DELAY + 1),
              Field("limit", int),
-             Field("lead", int), Field("_candidate", int), Field("_count", int), Field("recovering", bool))
+             Field("lead", int), Field("_candidate", int), Field("_held"), Field("recovering", bool))
 
     def __init__(self, tau_max: Sequence[float], tuning: RobustTuning = DEFAULT_TUNING,
                  delay: int = JACOBI_DELAY):
@@ -204,7 +206,7 @@ class RobustPathSpeed(Stateful):
         self.sdd = (0.0,) * (MAX_DELAY + 1)     # commanded sdd, one step ago first
         self.limit = 0               # the joint whose bound is active (0: none)
         self.lead = 0
-        self._candidate, self._count = 0, 0
+        self._candidate, self._held = 0, 0.0
         self.recovering = False
         self.free = True
 
@@ -239,10 +241,12 @@ class RobustPathSpeed(Stateful):
         else:                        # no sdd satisfies every joint: split the difference
             sdd, limit = 0.5 * (lo + hi), who_hi
         prev = self.sdd[0]
+        known = lo <= hi and math.isfinite(lo) and math.isfinite(hi)
+        j = t.kappa * (hi - lo) if known else 0.0
         if limit and abs(sdd) > abs(prev) and sdd * prev > 0:
-            sdd = prev + t.eta * (sdd - prev)
-        if lo <= hi and math.isfinite(lo) and math.isfinite(hi):
-            j = t.kappa * (hi - lo)
+            step = sdd - prev
+            sdd = prev + (step if abs(step) <= j else t.eta * step)
+        if known:
             sdd = min(max(sdd, prev - j), prev + j)
             # approach the joystick's speed without passing it: at most the sdd from which the
             # jerk limit can still bring sdd to 0 within the remaining speed gap
@@ -266,16 +270,17 @@ class RobustPathSpeed(Stateful):
             mine = bounds[self.lead - 1][side]
             if math.isfinite(tight) and abs(mine - tight) <= t.tie * max(abs(tight), t.seed):
                 limit = self.lead
-        self._show(limit)
+        self._show(limit, h)
         return sdd
 
-    def _show(self, limit: int) -> None:
-        """``lead`` follows the limiting joint once it has persisted ``dwell`` steps."""
+    def _show(self, limit: int, h: float) -> None:
+        """``lead`` follows the limiting joint once it has persisted ``dwell`` seconds (this
+        period of h [s] included)."""
         if limit == self.lead:
-            self._candidate, self._count = limit, 0
+            self._candidate, self._held = limit, 0.0
             return
         if limit != self._candidate:
-            self._candidate, self._count = limit, 0
-        self._count += 1
-        if self._count >= self.t.dwell:
-            self.lead, self._count = limit, 0
+            self._candidate, self._held = limit, 0.0
+        self._held += h
+        if self._held >= self.t.dwell * (1.0 - 1e-9):
+            self.lead, self._held = limit, 0.0

@@ -158,3 +158,48 @@ def test_robust_never_exceeds_the_joystick_speed():
         r = simulation.simulate_scenario(sc, "robust")
         top = sc.s_max[{"move": 0, "slide": 1, "lift": 2}[case.primitive]]
         assert np.max(np.abs(r["s_dot"])) <= top * (1 + 1e-12), case.name
+
+
+def _affine_run(b_of, n, h=H, a=100.0):
+    """The planner against joint 1 with the effort tau1 = a x + b_of(k) of the sdd x it commanded
+    delay + 1 steps before (joints 2 and 3 unloaded), the joystick asking for far more than the
+    bound allows; (sdd, the bound at the measured effort, lead, the limiting joint) per step."""
+    tm = DEFAULT.tau_max
+    planner = RobustPathSpeed(tm)
+    sd, out = 0.0, []
+    for k in range(n):
+        x = planner.sdd[planner.delay]
+        b = b_of(k)
+        sdd = planner.step(100.0, sd, (a * x + b, 0.0, 0.0), (False, False, False), h)
+        sd += sdd * h
+        out.append((sdd, (DEFAULT_TUNING.rho * tm[0] - b) / a, planner.lead, planner.limit))
+    return out
+
+
+def test_planner_follows_a_slowly_moving_bound_without_lag():
+    """A bound that moves by less than the jerk step per step is followed at once: the relaxation
+    towards a looser bound (eta) is for jumps, which ring the drives, and a bound rising with the
+    path speed is not one (it cost 1-2 ms of a 0.3 m Lift at 110-130 kg)."""
+    run = _affine_run(lambda k: 500.0 - 0.5 * k, 300)
+    lag = [hi - sdd for sdd, hi, _, _ in run[200:]]
+    assert max(abs(v) for v in lag) < 1e-3        # eta alone trails by 1.5 x 0.005 per step
+
+
+def test_planner_relaxes_towards_a_bound_that_jumps():
+    """The bound jumps up by 3 (more than the jerk step, kappa (hi - lo) = 0.79): sdd moves eta of
+    the way at first."""
+    run = _affine_run(lambda k: 500.0 if k < 200 else 200.0, 260)
+    before, hi_after = run[199][0], run[259][1]
+    first = next(sdd for sdd, _, _, _ in run[200:] if sdd > before + 1e-9)
+    assert hi_after - before > 2.9
+    assert first - before <= DEFAULT_TUNING.eta * (hi_after - before) + 1e-9
+
+
+@pytest.mark.parametrize("h", [0.5e-3, 1e-3, 2e-3])
+def test_lead_shows_a_new_limiting_joint_after_dwell_seconds(h):
+    """The time, not the number of steps, that a limiting joint must persist to be shown."""
+    run = _affine_run(lambda k: 500.0, int(0.2 / h), h=h)
+    first = next(k for k, r in enumerate(run) if r[3] == 1)
+    assert all(r[3] == 1 for r in run[first:])
+    shown = next(k for k, r in enumerate(run) if r[2] == 1)
+    assert (shown - first + 1) * h == pytest.approx(DEFAULT_TUNING.dwell, abs=0.51 * h)

@@ -126,21 +126,6 @@ def check_tracking(n: int) -> None:
     assert not off_path, off_path
 
 
-SWITCH_REASON = ("measured: 3 of the 200 robust cases above 5 switches in a second, up to 8 (Lift - "
-                 "released at 130 kg from q0 (1.285, 1.029, 0.347)): robust's lead flips between the "
-                 "joystick (0) and a joint whose effort bound is active every other dozen steps; "
-                 "an independent sample of 200 such cases has 5 above 5 without the delay "
-                 "compensation (up to 9) and 3 with it (up to 15, Slide + held at 123 kg). The "
-                 "planner's lead display, not the tracking")
-UNSATURATED_REASON = ("measured: 1 of the 200 cases (49 unsaturated for robust, 19 for nominal): "
-                      "robust, Lift - released at 71.5 kg from q0 (1.085, 0.957, 0.794), stick ramp "
-                      "0.088 s, leaves the path by 0.136 mm at 1 ms (0.35 mm without the delay "
-                      "compensation), at t = 0.05 s while the path accelerates at 34 m/s^2 behind "
-                      "the fastest stick ramp: the drives' response to that acceleration, no drive "
-                      "at its limit")
-
-
-@pytest.mark.xfail(strict=True, reason=UNSATURATED_REASON)
 def test_random_poses_track_at_full_stick_speed():
     check_tracking(200)
 
@@ -149,7 +134,6 @@ def test_random_poses_robust_within_0_5_mm_and_no_end_stop():
     check_robust(200)
 
 
-@pytest.mark.xfail(strict=True, reason=SWITCH_REASON)
 def test_random_poses_robust_switches_at_most_5_per_s():
     assert not sample(200)[1]
 
