@@ -89,17 +89,21 @@ UNSATURATED_CASE = STEP_CASES["unsaturated"]
 
 @pytest.mark.parametrize("strategy", ["nominal", "robust"])
 def test_compensation_removes_the_error_proportional_to_the_step(strategy):
-    """Measured (docs/results.md has the table): without compensation the path error is first
-    order in the step (1.50 mm at 1 ms); with it 0.031 (nominal) and 0.042 mm (robust) at 1 ms,
-    of order 1.99 and 2.66 from 1 to 2 ms, and below 1 ms at the floor that the drives' response
-    to the stick's and the guard's changes of acceleration leaves (about 0.02 mm at any step)."""
+    """Measured (docs/results.md has the table): without compensation nominal's path error is
+    first order in the step (1.50 mm at 1 ms); with it 0.031 (nominal) and 0.048 mm (robust) at
+    1 ms, of order 1.99 and 2.4 from 1 to 2 ms, and below 1 ms at the floor that the drives'
+    response to the stick's and the guard's changes of acceleration leaves (about 0.02 mm at any
+    step).  Robust without compensation is no longer first order: its planner, which follows a
+    bound moving with the path speed at once, lets joint 1 reach its limit at 1 and 2 ms
+    (0.70 / 0.40 / 2.74 mm at 0.5 / 1 / 2 ms), so only the compensation's gain is checked."""
     def err(h, delay):
         return analysis.summary(simulate_scenario(scenarios.get("lift", step=h, h_int=1e-3, **UNSATURATED_CASE), strategy,
                                     delay=delay))["max_path_error_mm"]
 
     before = {h: err(h, None) for h in (0.5e-3, 1e-3)}
     after = {h: err(h, JACOBI_DELAY) for h in (1e-3, 2e-3)}
-    assert 1.4 <= before[1e-3] <= 1.6
-    assert math.log2(before[1e-3] / before[0.5e-3]) == pytest.approx(1.0, abs=0.2)
-    assert after[1e-3] <= 0.05
+    if strategy == "nominal":
+        assert 1.4 <= before[1e-3] <= 1.6
+        assert math.log2(before[1e-3] / before[0.5e-3]) == pytest.approx(1.0, abs=0.2)
+    assert after[1e-3] <= min(0.05, before[1e-3] / 5)
     assert math.log2(after[2e-3] / after[1e-3]) >= 1.8
