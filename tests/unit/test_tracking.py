@@ -138,20 +138,10 @@ def test_random_poses_robust_switches_at_most_5_per_s():
     assert not sample(200)[1]
 
 
-UNSATURATED_LONG_REASON = (
-    "measured over the 2000 cases (366 unsaturated for robust, 137 for nominal): nominal within "
-    "0.068 mm; robust above 0.1 mm in 5 start poses, up to 0.179 mm (Slide - held at 40 kg from "
-    "q0 (1.048, 0.803, 0.907)), 0.136 mm for the default suite's case; all while the path "
-    "accelerates behind a fast stick ramp or the guard starts braking it, no drive at its limit")
 ROBUST_LONG_REASON = (
-    "measured over the 2000 cases: no end stop; above 0.5 mm in 2 start poses, both Slide - held "
-    "at 130 kg: 0.591 mm from q0 (1.141, 0.879, 0.411), 0.541 mm from q0 (1.209, 0.812, 0.042); "
-    "every other case within 0.5 mm")
-SWITCH_LONG_REASON = (
-    "measured over the 2000 cases: 41 robust runs above 5 switches in a second (hypothesis repeats "
-    "near-identical cases), up to 15 (Slide + released at 122 kg from q0 (1.206, 1.007, 0.704)); "
-    "robust's lead display flips between the joystick and a joint whose effort bound is "
-    "intermittently active")
+    "measured over the 2000 cases: no end stop; above 0.5 mm in 1: Slide - released at 117.2 kg "
+    "from q0 (1.030, 0.842, 0.527), stick ramp 0.192 s, hold 0.057 s: 0.602 mm; every other case "
+    "within 0.5 mm (max 5 leader switches in a second, unsaturated cases within 0.079 mm)")
 
 
 @pytest.mark.long
@@ -161,12 +151,10 @@ def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, reason=UNSATURATED_LONG_REASON)
 def test_random_poses_track_at_full_stick_speed_long():
     check_tracking(2000)
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, reason=SWITCH_LONG_REASON)
 def test_random_poses_robust_switches_at_most_5_per_s_long():
     assert not sample(2000)[1]

@@ -544,8 +544,11 @@ def _report_setpoint_modes(modes: list[dict[str, Any]]) -> list[str]:
         "robust accelerates); **interpolated** drives move the reference linearly from the previous "
         "setpoint to the new one over the step, as servo drives in cyclic synchronous velocity mode do, so "
         "the effort stays nearly constant inside the step and the effort the controller keeps within "
-        f"{pathspeed.DEFAULT_TUNING.rho:g} of the limit is the effort the drive gives. The controller is the same "
-        "(it does not know the mode). Robust's Lift up at "
+        f"{pathspeed.DEFAULT_TUNING.rho:g} of the limit is the effort the drive gives. The interpolation "
+        "puts the drive's mean reference half a step behind its setpoint, so the controller is told the "
+        "mode (its own `setpoint_mode`, which the SSD binds with the plant's) and then sends each setpoint "
+        "extrapolated half a step from the last two it asked for; the robust tuning is the same, and "
+        "nothing of the payload is known. Robust's Lift up at "
         f"{BOUND_SPEED:g} m/s on the SSP against the safe bound (goal {TIME_GOAL:g}x, stretch {TIME_STRETCH:g}x):",
         "",
         _table(["setpoint mode", "payload [kg]", "t*_safe [s]", "robust t [s]", "robust t/t*_safe",
