@@ -1,7 +1,8 @@
 """Velocity PID joint drives with torque limits (paper Table 5), solved with the arm.
 
 Each joint i has a velocity PID on e_i = r_i - qd_i, where r_i is the speed
-reference held over one control period of length h:
+reference over one control period of length h, held (the paper's drives) or interpolated
+from the previous setpoint (the setpoint modes at the end of this module):
 
     tau_i = clip(P_i e_i + I_i z_i + D_i (dr_i/h - qdd_i),  -tau_max_i, tau_max_i)
 
@@ -146,7 +147,8 @@ class HeldSetpoint:
 class InterpolatedSetpoint:
     """A cyclic-synchronous drive: the reference moves linearly from the previous setpoint to
     the one just received over the step, as a servo drive in cyclic synchronous velocity mode
-    interpolates between the setpoints of its bus cycle (one step of delay, no steps)."""
+    interpolates between the setpoints of its bus cycle (no steps; its mean lags the setpoint
+    by half a step)."""
 
     id = 1
     name = "interpolated"

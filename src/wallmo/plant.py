@@ -1,7 +1,9 @@
 """The WallMo plant: arm dynamics plus velocity-PID drives, integrated with RK4.
 
-One :meth:`Plant.step` advances one control (communication) period h [s],
-holding the joint speed reference r = qd_ref [rad/s, m/s, rad/s].  h_int is
+One :meth:`Plant.step` advances one control (communication) period h [s] on
+the joint speed setpoint qd_ref [rad/s, m/s, rad/s], which the drives hold over
+the period or interpolate from the previous one (``setpoint``:
+:data:`wallmo.drives.SETPOINT_MODES`, held by default, the paper's).  h_int is
 an upper bound on the internal step: the period is split into ceil(h / h_int)
 equal RK4 substeps over the state (q, qd, z), z being the drive integrators,
 so a period h <= h_int is one substep of length h (:func:`substeps`).  Any
@@ -41,13 +43,14 @@ _FREE = (False, False, False)
 
 
 class Plant(Stateful):
-    """Arm + drives of WallMo.
+    """Arm + drives of WallMo; ``setpoint``: the drives' setpoint mode, an id or name of
+    :data:`wallmo.drives.SETPOINT_MODES` (0 "held", the default, or 1 "interpolated").
 
     Attributes after construction and after every :meth:`step` (3-tuples of
     floats unless noted): ``t`` [s], ``q``, ``qd``, ``tau`` (applied,
     [N.m, N, N.m]), ``sat`` (ints: +1/-1 drive at its upper/lower torque
     limit, 0 free), ``stop`` (bools: joint at an end stop), ``pose``
-    (x [m], y [m], theta [rad]).
+    (x [m], y [m], theta [rad]); tau and sat are the values at the step's end.
     """
 
     #: time, (q, qd, z), the held reference and its rate, the drives' active set, the stop locks
@@ -100,7 +103,8 @@ class Plant(Stateful):
 
     # -- stepping ------------------------------------------------------------
     def step(self, qd_ref: Sequence[float], h: float) -> None:
-        """Advance h [s] holding the joint speed reference qd_ref [rad/s, m/s, rad/s].
+        """Advance h [s] on the joint speed setpoint qd_ref [rad/s, m/s, rad/s] (held over the
+        step, or interpolated to it from the previous one, as ``setpoint`` says).
 
         h may differ from the previous step's: the drives' D feedforward spreads the
         reference's change since the previous step over this step, whatever its length.
