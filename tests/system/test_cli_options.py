@@ -57,6 +57,8 @@ CASES = [
     (INSTALL + ["--set", "pause=-1"], 1, "pause = -1 is not allowed; need a number >= 0 [s]"),
     (["run", "operator", "--set", "reaction_delay=5"], 1,
      "reaction_delay = 5 is not allowed; need a number in [0, 2] [s]"),
+    (INSTALL + ["--set", "setpoint_mode=2"], 1,
+     "setpoint_mode = 2 is not allowed; need a drive setpoint mode: 0 (held), 1 (interpolated)"),
     (INSTALL + ["--set", "alpha=1"], 1, "scenario 'install' has no parameter(s) alpha"),
     (["compare", "nope"], 1, "unknown scenario 'nope'"),
     (["compare", "lift", "--strategy", "paper"], 2, "unrecognized arguments: --strategy paper"),
