@@ -179,7 +179,7 @@ def _affine_run(b_of, n, h=H, a=100.0):
 def test_planner_follows_a_slowly_moving_bound_without_lag():
     """A bound that moves by less than the jerk step per step is followed at once: the relaxation
     towards a looser bound (eta) is for jumps, which ring the drives, and a bound rising with the
-    path speed is not one (it cost 1-2 ms of a 0.3 m Lift at 110-130 kg)."""
+    path speed is not one (it cost 1 ms of the 0.3 m Lift at 110 and 130 kg)."""
     run = _affine_run(lambda k: 500.0 - 0.5 * k, 300)
     lag = [hi - sdd for sdd, hi, _, _ in run[200:]]
     assert max(abs(v) for v in lag) < 1e-3        # eta alone trails by 1.5 x 0.005 per step
