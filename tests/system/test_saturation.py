@@ -59,6 +59,17 @@ def test_robust_keeps_the_panel_on_its_path(runs, bounds, case):
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_robust_keeps_the_panel_on_its_path_with_interpolating_drives(runs, bounds, case):
+    """The same goals with the plant's and the controller's setpoint_mode 1 (measured: 0.26 mm
+    worst, Slide - at 40 kg; at most 4 switches in a second)."""
+    r = row(runs, bounds, case, setpoint_mode=1)
+    assert r["path_error_mm"] <= system_study.PATH_ERROR_STRETCH_MM
+    assert r["end_stop_s"] == 0
+    assert r["nan_values"] == 0
+    assert r["switches_per_s"] <= system_study.SWITCH_GOAL_PER_S
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
 def test_robust_path_error_stretch_goal(runs, bounds, case):
     assert row(runs, bounds, case)["path_error_mm"] <= system_study.PATH_ERROR_STRETCH_MM
 
