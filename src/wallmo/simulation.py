@@ -52,8 +52,8 @@ def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controlle
     :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
     h = sc.step
     n = int(round(sc.stop_time / h))
-    plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int)
-    ctrl = Controller(strategy, s_max=sc.s_max, **controller)
+    plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int, setpoint=sc.setpoint_mode)
+    ctrl = Controller(strategy, s_max=sc.s_max, setpoint_mode=sc.setpoint_mode, **controller)
     out = np.zeros(n + 1, DTYPE)
     rows: list[tuple] = []          # written into out a block at a time (numpy's per-field
     stick = sc.stick()              # assignment costs more than the row itself)

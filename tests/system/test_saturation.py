@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from wallmo import simulation, study_cases
+from wallmo.drives import HELD, SETPOINT_MODES
 from wallmo.params import DEFAULT
 from wallmo.system import study as system_study
 from wallmo.system.run import run_fmpy
@@ -28,17 +29,17 @@ def runs(built, bounds):
     """Lazily run and cache (case, strategy) on the SSP."""
     cache = {}
 
-    def get(case, strategy):
-        key = (case, strategy)
+    def get(case, strategy, setpoint_mode=HELD):
+        key = (case, strategy, setpoint_mode)
         if key not in cache:
-            cache[key] = run_fmpy(built["ssp"], case.primitive, strategy,
-                                  **case.params(bounds[case.payload]["free"])).data
+            cache[key] = run_fmpy(built["ssp"], case.primitive, strategy, **case.params(
+                bounds[case.payload]["free"], setpoint_mode=setpoint_mode)).data
         return cache[key]
     return get
 
 
-def row(runs, bounds, case, strategy="robust"):
-    return system_study.evaluate(case, runs(case, strategy), bounds[case.payload])
+def row(runs, bounds, case, strategy="robust", setpoint_mode=HELD):
+    return system_study.evaluate(case, runs(case, strategy, setpoint_mode), bounds[case.payload])
 
 
 @pytest.mark.parametrize("case", CASES, ids=IDS)
@@ -52,6 +53,17 @@ def test_nominal_saturates_a_drive_in_every_case(runs, case):
 def test_robust_keeps_the_panel_on_its_path(runs, bounds, case):
     r = row(runs, bounds, case)
     assert r["path_error_mm"] <= system_study.PATH_ERROR_GOAL_MM
+    assert r["end_stop_s"] == 0
+    assert r["nan_values"] == 0
+    assert r["switches_per_s"] <= system_study.SWITCH_GOAL_PER_S
+
+
+@pytest.mark.parametrize("case", CASES, ids=IDS)
+def test_robust_keeps_the_panel_on_its_path_with_interpolating_drives(runs, bounds, case):
+    """The same goals with the plant's and the controller's setpoint_mode 1 (measured: 0.26 mm
+    worst, Slide - at 40 kg; at most 4 switches in a second)."""
+    r = row(runs, bounds, case, setpoint_mode=1)
+    assert r["path_error_mm"] <= system_study.PATH_ERROR_STRETCH_MM
     assert r["end_stop_s"] == 0
     assert r["nan_values"] == 0
     assert r["switches_per_s"] <= system_study.SWITCH_GOAL_PER_S
@@ -107,17 +119,30 @@ def safe_bounds():
     return system_study.time_optimal_bounds(study_cases.BOUND_PAYLOADS)
 
 
-@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.xfail(strict=True, reason=LIFT_TIME_XFAIL[c.payload]))
-                                  if c.payload in LIFT_TIME_XFAIL else c for c in BOUND_CASES],
-                         ids=[f"{c.payload:g}kg" for c in BOUND_CASES])
-def test_robust_lift_time_within_the_goal_against_the_safe_bound(built, safe_bounds, case):
-    """t(y0 + 0.3 m) <= TIME_GOAL (1.05) t*_safe at 4.32 m/s: the least time of a motion under the torque
-    limits that can still stop inside the joint-limit guard's segment (time_optimal.safe_lift_time_optimal)."""
+class LiftTimeAboveGoal(AssertionError):
+    """robust's Lift took more than TIME_GOAL times the safe bound (the one miss a strict xfail
+    below may expect: a path error or an end stop in the same case still fails the test)."""
+
+
+def _lift_time_cases():
+    for mode in sorted(SETPOINT_MODES):
+        for c in BOUND_CASES:
+            reason = LIFT_TIME_XFAIL.get((mode, c.payload))
+            marks = [pytest.mark.xfail(strict=True, raises=LiftTimeAboveGoal, reason=reason)] if reason else []
+            yield pytest.param(c, mode, marks=marks, id=f"{SETPOINT_MODES[mode].name}-{c.payload:g}kg")
+
+
+@pytest.mark.parametrize("case, setpoint_mode", list(_lift_time_cases()))
+def test_robust_lift_time_within_the_goal_against_the_safe_bound(built, safe_bounds, case, setpoint_mode):
+    """t(y0 + 0.3 m) <= TIME_GOAL (1.05) t*_safe at 4.32 m/s under each drive setpoint mode: t*_safe is
+    the least time of a motion under the torque limits that can still stop inside the joint-limit
+    guard's segment (time_optimal.safe_lift_time_optimal)."""
     b = safe_bounds[case.payload]
-    r = system_study.evaluate(case, run_fmpy(built["ssp"], case.primitive, "robust",
-                                             **case.params(b["free"])).data, b)
+    r = system_study.evaluate(case, run_fmpy(built["ssp"], case.primitive, "robust", **case.params(
+        b["free"], setpoint_mode=setpoint_mode)).data, b)
     assert r["path_error_mm"] <= system_study.PATH_ERROR_STRETCH_MM and r["end_stop_s"] == 0
-    assert r["time_ratio_safe"] <= system_study.TIME_GOAL
+    if r["time_ratio_safe"] > system_study.TIME_GOAL:
+        raise LiftTimeAboveGoal(f"{r['time_ratio_safe']:.3f}x")
 
 
 def test_robust_equals_nominal_when_no_drive_saturates(built):
