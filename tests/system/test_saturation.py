@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from wallmo import simulation, study_cases
-from wallmo.drives import HELD, SETPOINT_MODES
+from wallmo.drives import HELD, SETPOINT_MODES, InterpolatedSetpoint
 from wallmo.params import DEFAULT
 from wallmo.system import study as system_study
 from wallmo.system.run import run_fmpy
@@ -97,20 +97,24 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 
 #: The Lift-up cases compared with the safe bound, one per payload of study_cases.BOUND_PAYLOADS.
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
-#: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe).  The
-#: joint-limit guard brakes within the payload interval identified at rest, so it costs at most
-#: about one 1 ms sample beyond the safe optimum's own braking (robust without any guard:
-#: 1.159x at 40 kg, 1.133x at 60 kg); what is left is the acceleration phase.
-_ACCELERATION = ("the acceleration phase: the drives' in-step effort ripple (the effort sampled at the "
-                 "step's end, which the planner keeps within 0.985 of the limit, is the step's peak; "
-                 "at 40 kg joint 1 delivers 0.877 of its limit on average while 0.970 is sampled) and the first "
-                 "steps' identification ramp (docs/mechanisms.md)")
+#: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
+#: (setpoint mode, payload).  The joint-limit guard brakes within the payload interval identified at
+#: rest and costs one or two 1 ms samples; what is left is the acceleration phase.
+_HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
+              "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
+              "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
+              "limit, while the bound holds the limit effort all the time (docs/mechanisms.md)")
+_START = ("the start of a short motion: the efforts overshoot on the drives' 44-50 Hz mode and joint 1 "
+          "reaches its limit 10-13 ms in, so the planner backs off and identifies again; a few ms lost "
+          "weigh more in a 0.13-0.17 s Lift (docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
-    40.0: f"measured 1.174x: {_ACCELERATION}",
-    60.0: f"measured 1.139x: {_ACCELERATION}",
-    90.0: f"measured 1.104x (the guard does not act before 0.3 m): {_ACCELERATION}",
-    110.0: f"measured 1.092x (the guard does not act before 0.3 m): {_ACCELERATION}",
-    130.0: f"measured 1.085x (the guard does not act before 0.3 m): {_ACCELERATION}",
+    (HELD, 40.0): f"measured 1.174x: {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.133x: {_HELD_RAMP}",
+    (HELD, 90.0): f"measured 1.099x: {_HELD_RAMP}",
+    (HELD, 110.0): f"measured 1.088x: {_HELD_RAMP}",
+    (HELD, 130.0): f"measured 1.082x: {_HELD_RAMP}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.091x: {_START}",
+    (InterpolatedSetpoint.id, 60.0): f"measured 1.068x: {_START}",
 }
 
 
