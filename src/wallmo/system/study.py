@@ -332,7 +332,7 @@ def report(rows, results, bounds, grid, install, effort, figures, elapsed: float
            modes: list[dict[str, Any]] | None = None) -> str:
     """The text of docs/results.md: one function per section."""
     out = _report_intro(elapsed)
-    out += _report_summary(rows, grid, bound_rows)
+    out += _report_summary(rows, grid, bound_rows, modes)
     out += _report_every_case(rows)
     out += _report_lift_times(rows, bounds, effort)
     if bound_rows:
@@ -390,8 +390,8 @@ def _report_intro(elapsed: float) -> list[str]:
     return out
 
 
-def _report_summary(rows, grid, bound_rows=None) -> list[str]:
-    """The goals met, robust against the others."""
+def _report_summary(rows, grid, bound_rows=None, modes=None) -> list[str]:
+    """The goals met, robust against the others; the held setpoint unless a line says otherwise."""
     robust = _by(rows, strategy="robust")
     worst = max(r["path_error_mm"] for r in robust)
     grid_worst = max(r["path_error_mm"] for r in grid)
@@ -416,6 +416,13 @@ def _report_summary(rows, grid, bound_rows=None) -> list[str]:
            "guard's segment) at " + f"{BOUND_SPEED:g} m/s: " + ", ".join(
                f"{r['payload_kg']:g} kg: {r['time_ratio_safe']:.3f}x" for r in bound_rows)
            + f" (goal {TIME_GOAL}x, stretch {TIME_STRETCH}x)."),
+        *(f"* robust with {m['name']} drive setpoints (`setpoint_mode` {m['mode']}): against the safe bound "
+          + ", ".join(f"{r['payload_kg']:g} kg: {r['time_ratio_safe']:.3f}x" for r in m["lift"])
+          + f"; max path error {max(r['path_error_mm'] for r in m['study']):.3g} mm over the study's cases, "
+          f"{max(r['path_error_mm'] for r in m['grid']):.3g} mm over the grid, "
+          f"{sum(r['end_stop_s'] > 0 for r in m['study'] + m['grid'])} cases with an end stop, max "
+          f"{max(r['switches_per_s'] for r in m['study'] + m['grid'])} switches in a second."
+          for m in (modes or []) if m["mode"] != HELD),
         f"* nominal: max path error {max(r['path_error_mm'] for r in _by(rows, strategy='nominal')):.3g} mm; "
         f"paper: {max(r['path_error_mm'] for r in _by(rows, strategy='paper')):.3g} mm, up to "
         f"{max(r['switches'] for r in _by(rows, strategy='paper'))} leader switches in a case.",
