@@ -103,10 +103,14 @@ BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for 
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
               "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
-              "limit, while the bound holds the limit effort all the time (docs/mechanisms.md)")
-_START = ("the start of a short motion: the efforts overshoot on the drives' 44-50 Hz mode and joint 1 "
-          "reaches its limit 10-13 ms in, so the planner backs off and identifies again; a few ms lost "
-          "weigh more in a 0.13-0.17 s Lift (docs/mechanisms.md)")
+              "limit, while the bound holds the limit effort all the time: robust accelerates at 0.84-0.90 "
+              "of what the limits allow at its own (s, s_dot), 13-25 ms of the 23-29 ms lost "
+              "(docs/mechanisms.md)")
+_START = ("the start of a short motion: the planner's jerk limit ramps the path acceleration to joint 1's "
+          "bound over about ten 1 ms steps, 6.5 ms (40 kg) and 5.8 ms (60 kg) of the 12.0 and 11.5 ms lost "
+          "against the 6.6 and 8.5 ms the goal allows; a faster first ramp rings the drives' 44-50 Hz "
+          "mode into saturation, gains at most 1 ms and leaves the path by 0.9-1.7 mm in the grid's "
+          "Slides (docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
     (HELD, 40.0): f"measured 1.174x: {_HELD_RAMP}",
     (HELD, 60.0): f"measured 1.133x: {_HELD_RAMP}",
