@@ -104,8 +104,10 @@ _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
               "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
               "limit, while the bound holds the limit effort all the time: robust accelerates at 0.84-0.90 "
-              "of what the limits allow at its own (s, s_dot), 13-25 ms of the 23-29 ms lost "
-              "(docs/mechanisms.md)")
+              "of what the limits allow at its own (s, s_dot), 13-25 ms of the 23-29 ms lost; joint 1 still "
+              "reaches its limit in 20-55 samples, each followed by the back-off of 0.1 of sdd that keeps "
+              "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
+              "docs/mechanisms.md)")
 _START = ("the start of a short motion: the planner's jerk limit ramps the path acceleration to joint 1's "
           "bound over about ten 1 ms steps, 6.5 ms (40 kg) and 5.8 ms (60 kg) of the 12.0 and 11.5 ms lost "
           "against the 6.6 and 8.5 ms the goal allows; a faster first ramp rings the drives' 44-50 Hz "
