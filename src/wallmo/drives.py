@@ -143,6 +143,12 @@ class HeldSetpoint:
         """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r: r."""
         return r
 
+    @staticmethod
+    def substep_refs(r_prev: tuple, r: tuple, n: int) -> list:
+        """The reference at the start, middle and end of each of n equal substeps: r throughout."""
+        refs = (r, r, r)
+        return [refs] * n
+
 
 class InterpolatedSetpoint:
     """A cyclic-synchronous drive: the reference moves linearly from the previous setpoint to
@@ -162,6 +168,13 @@ class InterpolatedSetpoint:
         """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r."""
         return (r_prev[0] + frac * (r[0] - r_prev[0]), r_prev[1] + frac * (r[1] - r_prev[1]),
                 r_prev[2] + frac * (r[2] - r_prev[2]))
+
+    @classmethod
+    def substep_refs(cls, r_prev: tuple, r: tuple, n: int) -> list:
+        """The reference at the start, middle and end of each of n equal substeps."""
+        at = cls.at
+        return [(at(r_prev, r, j / n), at(r_prev, r, (j + 0.5) / n), at(r_prev, r, (j + 1) / n))
+                for j in range(n)]
 
 
 #: The setpoint modes by id (the plant FMU's ``setpoint_mode`` parameter).

@@ -74,10 +74,10 @@ class Plant(Stateful):
         self.p = params
         self.h_int = float(h_int)
         self.q0 = q0
-        # the inner loop's constants, looked up once
-        self._terms = arm_model(params).terms
-        self._pid_p, self._pid_i, self._pid_d = params.pid_p, params.pid_i, params.pid_d
-        self._tau_max, self._q_min, self._q_max = params.tau_max, params.q_min, params.q_max
+        # the inner loop, its constants bound once
+        self._derivative = _derivative(params)
+        self._pid_d = params.pid_d
+        self._q_min, self._q_max = params.q_min, params.q_max
         self.reset()
 
     # -- state ---------------------------------------------------------------
@@ -115,20 +115,25 @@ class Plant(Stateful):
         hs = h / n
         r_prev = p1, p2, p3 = self._r_prev
         self._set_rdot(((r1 - p1) / h, (r2 - p2) / h, (r3 - p3) / h))
-        at = self.setpoint.at
-        for j in range(n):
-            refs = at(r_prev, r, j / n), at(r_prev, r, (j + 0.5) / n), at(r_prev, r, (j + 1) / n)
+        lo, hi = self._q_min, self._q_max
+        lo1, lo2, lo3 = lo
+        hi1, hi2, hi3 = hi
+        for refs in self.setpoint.substep_refs(r_prev, r, n):
             self._r = refs[0]
-            self._set_locks(self._stop_locks())
-            self._rk4(hs, refs)
-            self._clamp()
+            x = self._x
+            if lo1 < x[0] < hi1 and lo2 < x[1] < hi2 and lo3 < x[2] < hi3:
+                self._set_locks(_FREE)      # inside every range: no joint at a stop
+            else:
+                self._set_locks(self._stop_locks())
+            x = self._rk4(hs, refs)
+            if not (lo1 < x[0] < hi1 and lo2 < x[1] < hi2 and lo3 < x[2] < hi3):
+                self._clamp()
         self._r = self._r_prev = r
         self.t += h
         self._update_outputs()
 
     def _set_locks(self, locked: tuple[bool, bool, bool]) -> None:
         self._locked = locked
-        self._any_locked = locked[0] or locked[1] or locked[2]
 
     def _set_rdot(self, rdot: tuple[float, float, float]) -> None:
         """The held reference's rate [per s], and the drives' D feedforward D * rdot it gives."""
@@ -137,59 +142,42 @@ class Plant(Stateful):
         self._drdot = (d1 * rdot[0], d2 * rdot[1], d3 * rdot[2])
 
     def _deriv(self, x):
-        """State derivative, and the applied torques and active set at state x.
+        """State derivative, and the applied torques and active set at state x (see
+        :func:`_derivative`); updates the active set."""
+        out = self._derivative(x, self._r, self._drdot, self._signs, self._locked)
+        self._signs = out[2]
+        return out
 
-        The inner loop: scalar code, no containers built but the returned tuples.
-        """
-        q1, q2, q3, w1, v2, w3, z1, z2, z3 = x
-        r1, r2, r3 = self._r
-        e1, e2, e3 = r1 - w1, r2 - v2, r3 - w3
-        P1, P2, P3 = self._pid_p
-        I1, I2, I3 = self._pid_i
-        dr1, dr2, dr3 = self._drdot
-        u = (P1 * e1 + I1 * z1 + dr1, P2 * e2 + I2 * z2 + dr2, P3 * e3 + I3 * z3 + dr3)
-        mt, bias = self._terms(q1, q2, q3, w1, v2, w3)
-        qdd, tau, signs = solve_drives(mt, bias, u, self._pid_d, self._tau_max, self._signs, self._locked)
-        self._signs = signs
-        s1, s2, s3 = signs
-        # anti-windup: the integrator stops while its drive is saturated and the error pushes further
-        if s1 and s1 * e1 > 0:
-            e1 = 0.0
-        if s2 and s2 * e2 > 0:
-            e2 = 0.0
-        if s3 and s3 * e3 > 0:
-            e3 = 0.0
-        if self._any_locked:
-            lk1, lk2, lk3 = self._locked
-            w1, v2, w3 = (0.0 if lk1 else w1), (0.0 if lk2 else v2), (0.0 if lk3 else w3)
-        return (w1, v2, w3, qdd[0], qdd[1], qdd[2], e1, e2, e3), tau, signs
-
-    def _rk4(self, hs: float, refs) -> None:
-        """One RK4 substep of hs [s]; refs: the speed reference at its start, middle and end."""
+    def _rk4(self, hs: float, refs) -> list:
+        """One RK4 substep of hs [s]; refs: the speed reference at its start, middle and end.
+        Returns the new state (also in ``_x``)."""
         x0, x1, x2, x3, x4, x5, x6, x7, x8 = x = self._x
-        deriv = self._deriv
+        deriv, drdot, locked = self._derivative, self._drdot, self._locked
         h2 = 0.5 * hs
         r_start, r_mid, r_end = refs
-        self._r = r_start
-        k1 = deriv(x)[0]
-        self._r = r_mid
+        k1, _, signs = deriv(x, r_start, drdot, self._signs, locked)
         a0, a1, a2, a3, a4, a5, a6, a7, a8 = k1
-        k2 = deriv((x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3, x4 + h2 * a4,
-                    x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, x8 + h2 * a8))[0]
+        k2, _, signs = deriv((x0 + h2 * a0, x1 + h2 * a1, x2 + h2 * a2, x3 + h2 * a3, x4 + h2 * a4,
+                              x5 + h2 * a5, x6 + h2 * a6, x7 + h2 * a7, x8 + h2 * a8),
+                             r_mid, drdot, signs, locked)
         b0, b1, b2, b3, b4, b5, b6, b7, b8 = k2
-        k3 = deriv((x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3, x4 + h2 * b4,
-                    x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, x8 + h2 * b8))[0]
+        k3, _, signs = deriv((x0 + h2 * b0, x1 + h2 * b1, x2 + h2 * b2, x3 + h2 * b3, x4 + h2 * b4,
+                              x5 + h2 * b5, x6 + h2 * b6, x7 + h2 * b7, x8 + h2 * b8),
+                             r_mid, drdot, signs, locked)
         c0, c1, c2, c3, c4, c5, c6, c7, c8 = k3
         self._r = r_end
-        k4 = deriv((x0 + hs * c0, x1 + hs * c1, x2 + hs * c2, x3 + hs * c3, x4 + hs * c4,
-                    x5 + hs * c5, x6 + hs * c6, x7 + hs * c7, x8 + hs * c8))[0]
+        k4, _, signs = deriv((x0 + hs * c0, x1 + hs * c1, x2 + hs * c2, x3 + hs * c3, x4 + hs * c4,
+                              x5 + hs * c5, x6 + hs * c6, x7 + hs * c7, x8 + hs * c8),
+                             r_end, drdot, signs, locked)
+        self._signs = signs
         d0, d1, d2, d3, d4, d5, d6, d7, d8 = k4
         h6 = hs / 6.0
-        self._x = [x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
-                   x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
-                   x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
-                   x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
-                   x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8)]
+        self._x = x = [x0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), x1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+                       x2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), x3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+                       x4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), x5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+                       x6 + h6 * (a6 + 2.0 * (b6 + c6) + d6), x7 + h6 * (a7 + 2.0 * (b7 + c7) + d7),
+                       x8 + h6 * (a8 + 2.0 * (b8 + c8) + d8)]
+        return x
 
     def _clamp(self) -> None:
         """End stops: clamp each joint into its range, zero its speed into the stop."""
@@ -229,6 +217,42 @@ class Plant(Stateful):
         self.stop = (x[0] >= hi[0] or x[0] <= lo[0], x[1] >= hi[1] or x[1] <= lo[1],
                      x[2] >= hi[2] or x[2] <= lo[2])
         self.pose = forward(self.q, self.p)
+
+
+def _derivative(p: RobotParams):
+    """The plant's state derivative for ``p`` as a closure, its constants bound once:
+    (x, r, drdot, signs, locked) -> (xdot, tau, signs) at state x = (q, qd, z) on reference r,
+    D feedforward drdot, active-set guess signs and end-stop locks.
+
+    The inner loop: scalar code, no containers built but the returned tuples.
+    """
+    terms = arm_model(p).terms
+    P1, P2, P3 = p.pid_p
+    I1, I2, I3 = p.pid_i
+    d_gain, tau_max = p.pid_d, p.tau_max
+
+    def derivative(x, r, drdot, signs, locked):
+        q1, q2, q3, w1, v2, w3, z1, z2, z3 = x
+        r1, r2, r3 = r
+        e1, e2, e3 = r1 - w1, r2 - v2, r3 - w3
+        dr1, dr2, dr3 = drdot
+        u = (P1 * e1 + I1 * z1 + dr1, P2 * e2 + I2 * z2 + dr2, P3 * e3 + I3 * z3 + dr3)
+        mt, bias = terms(q1, q2, q3, w1, v2, w3)
+        qdd, tau, signs = solve_drives(mt, bias, u, d_gain, tau_max, signs, locked)
+        s1, s2, s3 = signs
+        # anti-windup: the integrator stops while its drive is saturated and the error pushes further
+        if s1 and s1 * e1 > 0:
+            e1 = 0.0
+        if s2 and s2 * e2 > 0:
+            e2 = 0.0
+        if s3 and s3 * e3 > 0:
+            e3 = 0.0
+        if locked is not _FREE:
+            lk1, lk2, lk3 = locked
+            w1, v2, w3 = (0.0 if lk1 else w1), (0.0 if lk2 else v2), (0.0 if lk3 else w3)
+        return (w1, v2, w3, qdd[0], qdd[1], qdd[2], e1, e2, e3), tau, signs
+
+    return derivative
 
 
 def substeps(h: float, h_int: float) -> int:
