@@ -44,10 +44,12 @@ def strategy_name(strategy: int | str) -> str:
 def valid_plant_state(q: Sequence[float], qd: Sequence[float], p: RobotParams = DEFAULT,
                       tol: float = 1e-9) -> bool:
     """Whether (q, qd) is a plausible measurement: finite, q inside Table 3's ranges."""
-    for i in range(3):
-        if not (math.isfinite(q[i]) and math.isfinite(qd[i])):
+    isfinite, lo, hi = math.isfinite, p.q_min, p.q_max
+    for i in (0, 1, 2):
+        qi = q[i]
+        if not (isfinite(qi) and isfinite(qd[i])):
             return False
-        if q[i] < p.q_min[i] - tol or q[i] > p.q_max[i] + tol:
+        if qi < lo[i] - tol or qi > hi[i] + tol:
             return False
     return True
 
@@ -125,14 +127,14 @@ class Controller(Stateful):
             self.s_dot = 0.0
             self.predictor.reset()
             return
-        self.payload.observe(u.q, u.qd, u.tau, u.sat, h)
-        u = u._replace(payloads=self.payload.interval)
+        mode, alpha, knob, q, qd, tau, sat = u[:7]
+        self.payload.observe(q, qd, tau, sat, h)
         if not self.compensate:
-            self._law(h, u)
+            self._law(h, Inputs(mode, alpha, knob, q, qd, tau, sat, self.payload.interval))
             return
         # the law works on the state predicted for the time its output acts
-        q, qd = self.predictor.predict(u.q, u.qd, u.sat, h)
-        self._law(h, u._replace(q=q, qd=qd))
+        q, qd = self.predictor.predict(q, qd, sat, h)
+        self._law(h, Inputs(mode, alpha, knob, q, qd, tau, sat, self.payload.interval))
         self.qd_ref = self.predictor.reference(self.qd_ref)
 
     def _law(self, h: float, u: Inputs) -> None:
@@ -164,7 +166,8 @@ class Controller(Stateful):
         self.lead, self.s, self.s_dot = lead, s, sd
         tangent = prim.tangent(s, self.xe0, self.p)
         x_ref = prim.pose(s, self.xe0, self.p)
-        self._track(x_ref, tuple(c * sd for c in tangent), pose, q, tangent, path.k_normal)
+        self._track(x_ref, (tangent[0] * sd, tangent[1] * sd, tangent[2] * sd), pose, q, tangent,
+                    path.k_normal)
         if lead and path.lead_s_dot is not None:
             # The leader is asked for its own path speed (the paper's: the joystick's).
             err = [self.kp[k] * (x_ref[k] - pose[k]) for k in range(3)]
@@ -182,8 +185,9 @@ class Controller(Stateful):
         K_n = ``k_normal`` [1/s], 0 except in the robust strategy's recovery.
         """
         self.x_ref, self.y_ref, self.theta_ref = x_ref
-        e = tuple(x_ref[k] - pose[k] for k in range(3))
-        v = [xd_ref[k] + self.kp[k] * e[k] for k in range(3)]
+        e = (x_ref[0] - pose[0], x_ref[1] - pose[1], x_ref[2] - pose[2])
+        kp = self.kp
+        v = [xd_ref[0] + kp[0] * e[0], xd_ref[1] + kp[1] * e[1], xd_ref[2] + kp[2] * e[2]]
         if k_normal:
             w = (1.0, 1.0, self.p.delta_y ** 2)
             et = (sum(w[k] * e[k] * tangent[k] for k in range(3))

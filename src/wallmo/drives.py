@@ -29,18 +29,6 @@ from itertools import product
 _ALL_SIGNS = tuple(product((0, 1, -1), repeat=3))
 
 
-def _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, b1, b2, b3):
-    """Solve a 3x3 linear system by cofactors (scalar, no allocation)."""
-    c11 = a22 * a33 - a23 * a32
-    c12 = a23 * a31 - a21 * a33
-    c13 = a21 * a32 - a22 * a31
-    det = a11 * c11 + a12 * c12 + a13 * c13
-    x1 = (b1 * c11 + b2 * (a13 * a32 - a12 * a33) + b3 * (a12 * a23 - a13 * a22)) / det
-    x2 = (b1 * c12 + b2 * (a11 * a33 - a13 * a31) + b3 * (a13 * a21 - a11 * a23)) / det
-    x3 = (b1 * c13 + b2 * (a12 * a31 - a11 * a32) + b3 * (a11 * a22 - a12 * a21)) / det
-    return x1, x2, x3
-
-
 def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False)):
     """Accelerations and applied torques of arm + drives at one instant.
 
@@ -103,7 +91,15 @@ def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
         r3 = s3 * t3 - b3
     else:
         a33, r3 = m33 + d3, u3 - b3
-    qdd = x1, x2, x3 = _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, r1, r2, r3)
+    # the 3x3 system by cofactors (scalar, no allocation)
+    c11 = a22 * a33 - a23 * a32
+    c12 = a23 * a31 - a21 * a33
+    c13 = a21 * a32 - a22 * a31
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    x1 = (r1 * c11 + r2 * (a13 * a32 - a12 * a33) + r3 * (a12 * a23 - a13 * a22)) / det
+    x2 = (r1 * c12 + r2 * (a11 * a33 - a13 * a31) + r3 * (a13 * a21 - a11 * a23)) / det
+    x3 = (r1 * c13 + r2 * (a12 * a31 - a11 * a32) + r3 * (a11 * a22 - a12 * a21)) / det
+    qdd = x1, x2, x3
     # tau = clip(u - D qdd), and the active set that implies
     n1 = n2 = n3 = 0
     tau1, tau2, tau3 = u1 - d1 * x1, u2 - d2 * x2, u3 - d3 * x3

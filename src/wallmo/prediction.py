@@ -74,6 +74,8 @@ class Predictor(Stateful):
                              f"in [0, {MAX_DELAY}]")
         self.delay = delay
         self.p = params
+        self._q_min, self._q_max = params.q_min, params.q_max
+        self._gain_h = self._gain = 0.0     # the lag's averaging gain for the step _gain_h
         self.ahead = setpoint_mode(setpoint).ahead
         self.reset()
 
@@ -92,21 +94,23 @@ class Predictor(Stateful):
         if self.h_seen > 0.0:
             self._learn_lag(q, sat)
         tau = (d + 0.5) * h
-        q_out, qd_out = [0.0, 0.0, 0.0], [0.0, 0.0, 0.0]
-        for i in range(3):
+        half_h = 0.5 * h
+        out = []
+        for i in (0, 1, 2):
             if sat[i]:
-                q_out[i] = q[i] + qd[i] * tau
-                qd_out[i] = qd[i]
+                out.append((q[i] + qd[i] * tau, qd[i]))
             else:
-                in_flight = sum(asked[3 * j + i] for j in range(d))
+                in_flight = 0               # as sum() adds them up
+                for j in range(d):
+                    in_flight += asked[3 * j + i]
                 # the speed the new reference will ask for, extrapolated from the last two
                 nxt = 2.0 * asked[i] - asked[3 + i]
                 # the first half of the hold, at the speed a quarter of a step into it
-                q_out[i] = q[i] + h * in_flight + 0.5 * h * (0.25 * asked[i] + 0.75 * nxt)
-                qd_out[i] = nxt
+                out.append((q[i] + h * in_flight + half_h * (0.25 * asked[i] + 0.75 * nxt), nxt))
         self.q_seen = (float(q[0]), float(q[1]), float(q[2]))
         self.h_seen = float(h)
-        return (q_out[0], q_out[1], q_out[2]), (qd_out[0], qd_out[1], qd_out[2])
+        (q1, qd1), (q2, qd2), (q3, qd3) = out
+        return (q1, q2, q3), (qd1, qd2, qd3)
 
     def _learn_lag(self, q: Sequence[float], sat: Sequence[bool]) -> None:
         """Average each drive's shortfall over the last step into its lag.  A drive at its
@@ -114,24 +118,30 @@ class Predictor(Stateful):
         reference's change at the start of the step, so it is kept no larger than that change
         (a joint that does not move at all, e.g. an input held by hand, learns no more)."""
         hs = self.h_seen
-        gain = 1.0 - math.exp(-hs / LAG_TIME)
-        held = self.delay          # index of the speed held over the last step
+        if hs != self._gain_h:
+            self._gain_h, self._gain = hs, 1.0 - math.exp(-hs / LAG_TIME)
+        gain = self._gain
+        held = 3 * self.delay      # index of the speed held over the last step
+        asked, q_seen, lo, hi = self.asked, self.q_seen, self._q_min, self._q_max
         lag = list(self.lag)
-        p = self.p
-        for i in range(3):
-            if sat[i] or not p.q_min[i] < q[i] < p.q_max[i]:
+        for i in (0, 1, 2):
+            if sat[i] or not lo[i] < q[i] < hi[i]:
                 continue
-            moved = (q[i] - self.q_seen[i]) / hs
-            speed = self.asked[3 * held + i]
-            change = speed - self.asked[3 * (held + 1) + i]
-            lag[i] = min(max(lag[i] + gain * (speed - moved), -abs(change)), abs(change))
+            moved = (q[i] - q_seen[i]) / hs
+            speed = asked[held + i]
+            change = speed - asked[held + 3 + i]
+            # min(max(v, -bound), bound), as min and max pick (the first of equals)
+            v, bound = lag[i] + gain * (speed - moved), abs(change)
+            if -bound > v:
+                v = -bound
+            lag[i] = bound if bound < v else v
         self.lag = (lag[0], lag[1], lag[2])
 
     def reference(self, qd_asked: Sequence[float]) -> Vec:
         """The reference to send for the joint speeds ``qd_asked``: each drive's lag added, and
         sent ``ahead`` of the drive's interpolation.  Keeps the speeds asked for."""
         last = self.asked
-        self.asked = tuple(float(v) for v in qd_asked) + self.asked[:-3]
+        self.asked = (float(qd_asked[0]), float(qd_asked[1]), float(qd_asked[2])) + last[:-3]
         lag = self.lag
         ref = (qd_asked[0] + lag[0], qd_asked[1] + lag[1], qd_asked[2] + lag[2])
         if self.ahead:
