@@ -283,19 +283,20 @@ def core_step_costs(raw: np.ndarray, sc: scenarios.Scenario, repeats: int) -> di
 
 # -- (2) the plant's per-step cost ------------------------------------------------------
 
-#: What the plant's per-step cost is split into: name -> (file path ending, function).
+#: What the plant's per-step cost is split into: name -> (file path ending, function or functions).
 PROFILE_KEYS = {
     "fmpy_do_step": ("fmpy/ssp/simulation.py", "do_step"),
     "slave_do_step": ("_wallmo_fmu_support", "do_step"),
     "plant_step": ("_wallmo_core/plant.py", "step"),
-    "dynamics": ("_wallmo_core/dynamics.py", "terms"),
-    "drive_solve": ("_wallmo_core/drives.py", "solve_drives"),
+    "dynamics": ("_wallmo_core/dynamics.py", ("mass", "bias")),
+    "drive_solve": ("_wallmo_core/drives.py", "solve_active"),   # also inside solve_drives
     "pose": ("_wallmo_core/kinematics.py", "forward"),
 }
 
 
-def _matches(path: str, func: str, key: tuple[str, str]) -> bool:
-    return func == key[1] and (key[0] in path.replace(os.sep, "/"))
+def _matches(path: str, func: str, key: tuple[str, str | tuple[str, ...]]) -> bool:
+    names = key[1] if isinstance(key[1], tuple) else (key[1],)
+    return func in names and (key[0] in path.replace(os.sep, "/"))
 
 
 def profile_times(fn: Callable[[], None]) -> tuple[dict[str, float], str]:

@@ -29,7 +29,8 @@ from itertools import product
 _ALL_SIGNS = tuple(product((0, 1, -1), repeat=3))
 
 
-def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False)):
+def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False),
+                 tries: int = 8):
     """Accelerations and applied torques of arm + drives at one instant.
 
     Args:
@@ -39,6 +40,8 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
         d_gain: D gains; tau_max: torque limits (symmetric).
         signs: active-set guess (-1, 0, +1 per joint), e.g. the last solution.
         locked: joints held at an end stop (qdd = 0; the stop takes the reaction).
+        tries: active sets iterated before all are enumerated (a caller that has tried the
+            guess itself with :func:`solve_active` passes one less).
 
     Returns:
         (qdd, tau, signs): accelerations, applied torques, and the active set
@@ -48,19 +51,19 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
     positive definite.  The active set is iterated from ``signs`` and, should
     that ever cycle, found by enumerating all 27 sets.
     """
-    for _ in range(8):
-        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+    for _ in range(tries):
+        qdd, tau, new = solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
         if new == signs:
             return qdd, tau, new
         signs = new
     for signs in _ALL_SIGNS:     # pragma: no cover - a safety net; never seen to trigger
-        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+        qdd, tau, new = solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
         if new == signs:
             return qdd, tau, signs
     raise RuntimeError("drive active-set solve found no consistent saturation pattern")
 
 
-def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
+def solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
     """Solve for one active set (scalar code, no lists): (qdd, tau, the active set it implies)."""
     m11, m12, m13, m22, m23, m33 = mterms
     b1, b2, b3 = bias

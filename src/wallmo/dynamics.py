@@ -51,7 +51,6 @@ class ArmModel(NamedTuple):
     mass: Callable      #: (q2, s3, c3) -> (M11, M12, M13, M22, M23, M33)
     bias: Callable      #: (q1, q2, q3, s3, c3, w1, v2, w3, friction=True) -> V + g (+ F)
     gravity: Callable   #: (q1, q2, q3) -> g(q)
-    terms: Callable     #: (q1, q2, q3, w1, v2, w3) -> ((M11, ..., M33), V + g + F): the plant's call
 
 
 #: arm_model's cache: id(params) -> (params, model); params are immutable, the reference keeps id unique.
@@ -62,7 +61,7 @@ def arm_model(p: RobotParams = DEFAULT) -> ArmModel:
     """The closed-form M(q), V + g + F and g(q) of ``p`` as scalar closures (cached per object).
 
     The one implementation of eq. 5: the public functions call it, and the
-    plant's inner loop holds ``arm_model(p).terms``.  Constant products are
+    plant's inner loop holds ``mass`` and ``bias``.  Constant products are
     formed once, in the order the expressions evaluate them, so the results
     are those of the plain formulas to the last bit.
     """
@@ -132,8 +131,4 @@ def _build_model(p: RobotParams) -> ArmModel:
             return v1 + g1 + kf1 * w1, vv2 + g2 + kf2 * v2, v3 + g3 + kf3 * w3
         return v1 + g1, vv2 + g2, v3 + g3
 
-    def terms(q1, q2, q3, w1, v2, w3):
-        s3, c3 = sin(q3), cos(q3)
-        return mass(q2, s3, c3), bias(q1, q2, q3, s3, c3, w1, v2, w3)
-
-    return ArmModel(mass, bias, gravity, terms)
+    return ArmModel(mass, bias, gravity)

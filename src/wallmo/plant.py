@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from typing import Sequence
 
-from .drives import HELD, setpoint_mode, solve_drives
+from .drives import HELD, setpoint_mode, solve_active, solve_drives
 from .dynamics import arm_model
 from .kinematics import check_joint_limits, forward
 from .params import DEFAULT, RobotParams
@@ -226,7 +226,8 @@ def _derivative(p: RobotParams):
 
     The inner loop: scalar code, no containers built but the returned tuples.
     """
-    terms = arm_model(p).terms
+    model = arm_model(p)
+    mass, bias_of, sin, cos = model.mass, model.bias, math.sin, math.cos
     P1, P2, P3 = p.pid_p
     I1, I2, I3 = p.pid_i
     d_gain, tau_max = p.pid_d, p.tau_max
@@ -237,8 +238,14 @@ def _derivative(p: RobotParams):
         e1, e2, e3 = r1 - w1, r2 - v2, r3 - w3
         dr1, dr2, dr3 = drdot
         u = (P1 * e1 + I1 * z1 + dr1, P2 * e2 + I2 * z2 + dr2, P3 * e3 + I3 * z3 + dr3)
-        mt, bias = terms(q1, q2, q3, w1, v2, w3)
-        qdd, tau, signs = solve_drives(mt, bias, u, d_gain, tau_max, signs, locked)
+        s3, c3 = sin(q3), cos(q3)
+        mt, bias = mass(q2, s3, c3), bias_of(q1, q2, q3, s3, c3, w1, v2, w3)
+        # the drives' active set: the guess first (it holds at almost every call), then iterated
+        qdd, tau, new = solve_active(mt, bias, u, d_gain, tau_max, signs, locked)
+        if new == signs:
+            signs = new
+        else:
+            qdd, tau, signs = solve_drives(mt, bias, u, d_gain, tau_max, new, locked, tries=7)
         s1, s2, s3 = signs
         # anti-windup: the integrator stops while its drive is saturated and the error pushes further
         if s1 and s1 * e1 > 0:
