@@ -77,6 +77,7 @@ class Plant(Stateful):
         # the inner loop, its constants bound once
         self._derivative = _derivative(params)
         self._pid_d = params.pid_d
+        self._h_last, self._n_last = None, 0      # the last step and its number of substeps
         self._q_min, self._q_max = params.q_min, params.q_max
         self.reset()
 
@@ -89,7 +90,7 @@ class Plant(Stateful):
         self._x = list(self.q0) + [0.0, 0.0, 0.0] + [g[i] / p.pid_i[i] for i in range(3)]
         self._r_prev = (0.0, 0.0, 0.0)
         self._signs = (0, 0, 0)
-        self._set_locks(_FREE)
+        self._locked = _FREE
         self._set_rdot((0.0, 0.0, 0.0))
         self._r = (0.0, 0.0, 0.0)
         self._update_outputs()
@@ -97,7 +98,6 @@ class Plant(Stateful):
     def _state_restored(self) -> None:
         self._x = list(self._x)
         self._set_rdot(self._rdot)
-        self._set_locks(self._locked)
         self._r = self._r_prev      # after a step the held reference is the last one
         self._update_outputs()
 
@@ -110,7 +110,11 @@ class Plant(Stateful):
         reference's change since the previous step over this step, whatever its length.
         Raises ValueError (leaving the plant as it was) for a step :func:`substeps` refuses.
         """
-        n = substeps(h, self.h_int)
+        if h == self._h_last:       # substeps(h) of the last step, which it accepted
+            n = self._n_last
+        else:
+            n = substeps(h, self.h_int)
+            self._h_last, self._n_last = h, n
         r = r1, r2, r3 = float(qd_ref[0]), float(qd_ref[1]), float(qd_ref[2])
         hs = h / n
         r_prev = p1, p2, p3 = self._r_prev
@@ -122,18 +126,15 @@ class Plant(Stateful):
             self._r = refs[0]
             x = self._x
             if lo1 < x[0] < hi1 and lo2 < x[1] < hi2 and lo3 < x[2] < hi3:
-                self._set_locks(_FREE)      # inside every range: no joint at a stop
+                self._locked = _FREE        # inside every range: no joint at a stop
             else:
-                self._set_locks(self._stop_locks())
+                self._locked = self._stop_locks()
             x = self._rk4(hs, refs)
             if not (lo1 < x[0] < hi1 and lo2 < x[1] < hi2 and lo3 < x[2] < hi3):
                 self._clamp()
         self._r = self._r_prev = r
         self.t += h
         self._update_outputs()
-
-    def _set_locks(self, locked: tuple[bool, bool, bool]) -> None:
-        self._locked = locked
 
     def _set_rdot(self, rdot: tuple[float, float, float]) -> None:
         """The held reference's rate [per s], and the drives' D feedforward D * rdot it gives."""
@@ -201,7 +202,7 @@ class Plant(Stateful):
                    for i in range(3))
         if not any(at):
             return _FREE
-        self._set_locks(_FREE)
+        self._locked = _FREE
         qdd = self._deriv(x)[0][3:6]
         return tuple(at[i] and (qdd[i] > 0.0 if x[i] >= hi[i] else qdd[i] < 0.0)
                      for i in range(3))
