@@ -33,6 +33,18 @@ def test_interpolated_reference_goes_from_the_previous_setpoint_to_the_new_one()
     assert drives.HeldSetpoint.at((0.0, 1.0, 2.0), (1.0, 3.0, -2.0), 0.0) == (1.0, 3.0, -2.0)
 
 
+@pytest.mark.parametrize("mode", sorted(drives.SETPOINT_MODES))
+def test_substep_references_are_those_at_each_substeps_start_middle_and_end(mode):
+    """The plant takes each substep's three references in one call: they are ``at`` of the
+    fractions j/n, (j + 1/2)/n and (j + 1)/n, bit for bit."""
+    cls = drives.SETPOINT_MODES[mode]
+    r_prev, r = (0.1, -0.3, 0.7), (0.4, 0.2, -1.1)
+    for n in (1, 3, 7):
+        want = [(cls.at(r_prev, r, j / n), cls.at(r_prev, r, (j + 0.5) / n), cls.at(r_prev, r, (j + 1) / n))
+                for j in range(n)]
+        assert list(cls.substep_refs(r_prev, r, n)) == want
+
+
 def test_a_setpoint_step_is_ramped_over_the_step_by_an_interpolating_drive():
     """From rest, one step with joint 3's setpoint 0 -> 0.02 rad/s: the held drive follows r from
     the step's start, the interpolating one a ramp to r, so its joint gets less far and less fast
