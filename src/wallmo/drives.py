@@ -29,19 +29,8 @@ from itertools import product
 _ALL_SIGNS = tuple(product((0, 1, -1), repeat=3))
 
 
-def _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, b1, b2, b3):
-    """Solve a 3x3 linear system by cofactors (scalar, no allocation)."""
-    c11 = a22 * a33 - a23 * a32
-    c12 = a23 * a31 - a21 * a33
-    c13 = a21 * a32 - a22 * a31
-    det = a11 * c11 + a12 * c12 + a13 * c13
-    x1 = (b1 * c11 + b2 * (a13 * a32 - a12 * a33) + b3 * (a12 * a23 - a13 * a22)) / det
-    x2 = (b1 * c12 + b2 * (a11 * a33 - a13 * a31) + b3 * (a13 * a21 - a11 * a23)) / det
-    x3 = (b1 * c13 + b2 * (a12 * a31 - a11 * a32) + b3 * (a11 * a22 - a12 * a21)) / det
-    return x1, x2, x3
-
-
-def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False)):
+def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(False, False, False),
+                 tries: int = 8):
     """Accelerations and applied torques of arm + drives at one instant.
 
     Args:
@@ -51,6 +40,8 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
         d_gain: D gains; tau_max: torque limits (symmetric).
         signs: active-set guess (-1, 0, +1 per joint), e.g. the last solution.
         locked: joints held at an end stop (qdd = 0; the stop takes the reaction).
+        tries: active sets iterated before all are enumerated (a caller that has tried the
+            guess itself with :func:`solve_active` passes one less).
 
     Returns:
         (qdd, tau, signs): accelerations, applied torques, and the active set
@@ -60,19 +51,19 @@ def solve_drives(mterms, bias, u, d_gain, tau_max, signs=(0, 0, 0), locked=(Fals
     positive definite.  The active set is iterated from ``signs`` and, should
     that ever cycle, found by enumerating all 27 sets.
     """
-    for _ in range(8):
-        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+    for _ in range(tries):
+        qdd, tau, new = solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
         if new == signs:
             return qdd, tau, new
         signs = new
     for signs in _ALL_SIGNS:     # pragma: no cover - a safety net; never seen to trigger
-        qdd, tau, new = _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
+        qdd, tau, new = solve_active(mterms, bias, u, d_gain, tau_max, signs, locked)
         if new == signs:
             return qdd, tau, signs
     raise RuntimeError("drive active-set solve found no consistent saturation pattern")
 
 
-def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
+def solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
     """Solve for one active set (scalar code, no lists): (qdd, tau, the active set it implies)."""
     m11, m12, m13, m22, m23, m33 = mterms
     b1, b2, b3 = bias
@@ -103,7 +94,15 @@ def _solve_active(mterms, bias, u, d_gain, tau_max, signs, locked):
         r3 = s3 * t3 - b3
     else:
         a33, r3 = m33 + d3, u3 - b3
-    qdd = x1, x2, x3 = _solve3(a11, a12, a13, a21, a22, a23, a31, a32, a33, r1, r2, r3)
+    # the 3x3 system by cofactors (scalar, no allocation)
+    c11 = a22 * a33 - a23 * a32
+    c12 = a23 * a31 - a21 * a33
+    c13 = a21 * a32 - a22 * a31
+    det = a11 * c11 + a12 * c12 + a13 * c13
+    x1 = (r1 * c11 + r2 * (a13 * a32 - a12 * a33) + r3 * (a12 * a23 - a13 * a22)) / det
+    x2 = (r1 * c12 + r2 * (a11 * a33 - a13 * a31) + r3 * (a13 * a21 - a11 * a23)) / det
+    x3 = (r1 * c13 + r2 * (a12 * a31 - a11 * a32) + r3 * (a11 * a22 - a12 * a21)) / det
+    qdd = x1, x2, x3
     # tau = clip(u - D qdd), and the active set that implies
     n1 = n2 = n3 = 0
     tau1, tau2, tau3 = u1 - d1 * x1, u2 - d2 * x2, u3 - d3 * x3
@@ -143,6 +142,12 @@ class HeldSetpoint:
         """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r: r."""
         return r
 
+    @staticmethod
+    def substep_refs(r_prev: tuple, r: tuple, n: int) -> list:
+        """The reference at the start, middle and end of each of n equal substeps: r throughout."""
+        refs = (r, r, r)
+        return [refs] * n
+
 
 class InterpolatedSetpoint:
     """A cyclic-synchronous drive: the reference moves linearly from the previous setpoint to
@@ -162,6 +167,13 @@ class InterpolatedSetpoint:
         """The reference at ``frac`` (0..1) of the step from setpoint r_prev to r."""
         return (r_prev[0] + frac * (r[0] - r_prev[0]), r_prev[1] + frac * (r[1] - r_prev[1]),
                 r_prev[2] + frac * (r[2] - r_prev[2]))
+
+    @classmethod
+    def substep_refs(cls, r_prev: tuple, r: tuple, n: int) -> list:
+        """The reference at the start, middle and end of each of n equal substeps."""
+        at = cls.at
+        return [(at(r_prev, r, j / n), at(r_prev, r, (j + 0.5) / n), at(r_prev, r, (j + 1) / n))
+                for j in range(n)]
 
 
 #: The setpoint modes by id (the plant FMU's ``setpoint_mode`` parameter).
