@@ -51,10 +51,72 @@ INERTIA_SLACK = 2.0
 SENSITIVITY_MIN = 0.02
 
 
+class _Identification:
+    """What the identification needs of ``p`` that depends on nothing measured: the arm models at
+    both ends of PAYLOAD_RANGE and the per-joint constants, so a sample costs scalar arithmetic
+    only."""
+
+    def __init__(self, p: RobotParams):
+        self.p = p
+        light, heavy = (arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+        self.gravity_a, self.gravity_b = light.gravity, heavy.gravity
+        self.mass_a, self.mass_b = light.mass, heavy.mass
+        self.sensitivity = tuple(SENSITIVITY_MIN * t for t in p.tau_max)
+        self.q_min, self.q_max = tuple(p.q_min), tuple(p.q_max)
+
+    def interval(self, q: Sequence[float], tau: Sequence[float], tol: float,
+                 slack: Sequence[float]) -> tuple[float, float] | None:
+        """See :func:`payload_interval`."""
+        m_a, m_b = PAYLOAD_RANGE
+        tau_max = self.p.tau_max
+        ga = self.gravity_a(q[0], q[1], q[2])
+        gb = self.gravity_b(q[0], q[1], q[2])
+        lo, hi = m_a, m_b
+        for i in range(3):
+            span = gb[i] - ga[i]
+            if abs(span) < self.sensitivity[i]:
+                continue
+            k = span / (m_b - m_a)                      # effort per kg
+            band = tol * tau_max[i] + slack[i]
+            rest = tau[i] - ga[i]
+            e0, e1 = (rest - band) / k + m_a, (rest + band) / k + m_a
+            # min and max of the two ends, and the intersection, as the builtins pick (the first wins a tie)
+            low = e1 if e1 < e0 else e0
+            high = e1 if e1 > e0 else e0
+            lo = low if low > lo else lo
+            hi = high if high < hi else hi
+        if lo > hi:
+            return None
+        return (max(m_a, math.floor(lo / ROUND) * ROUND), min(m_b, math.ceil(hi / ROUND) * ROUND))
+
+    def slack(self, q: Sequence[float], dqd: Sequence[float], h: float) -> tuple[float, float, float]:
+        """See :func:`inertial_slack`."""
+        s3, c3 = math.sin(q[2]), math.cos(q[2])
+        a = self.mass_a(q[1], s3, c3)
+        b = self.mass_b(q[1], s3, c3)
+        # the larger magnitude of each entry over the two ends (the first end wins a tie, as max())
+        x, y = abs(a[0]), abs(b[0])
+        m11 = y if y > x else x
+        x, y = abs(a[1]), abs(b[1])
+        m12 = y if y > x else x
+        x, y = abs(a[2]), abs(b[2])
+        m13 = y if y > x else x
+        x, y = abs(a[3]), abs(b[3])
+        m22 = y if y > x else x
+        x, y = abs(a[4]), abs(b[4])
+        m23 = y if y > x else x
+        x, y = abs(a[5]), abs(b[5])
+        m33 = y if y > x else x
+        d0, d1, d2 = abs(dqd[0]), abs(dqd[1]), abs(dqd[2])
+        # sum() of a tuple as before: its rounding differs from a + b + c on newer Pythons
+        return (INERTIA_SLACK * sum((m11 * d0, m12 * d1, m13 * d2)) / h,
+                INERTIA_SLACK * sum((m12 * d0, m22 * d1, m23 * d2)) / h,
+                INERTIA_SLACK * sum((m13 * d0, m23 * d1, m33 * d2)) / h)
+
+
 @lru_cache(maxsize=16)
-def _end_models(p: RobotParams):
-    """arm_model of ``p`` at both ends of PAYLOAD_RANGE."""
-    return tuple(arm_model(p.with_payload(m)) for m in PAYLOAD_RANGE)
+def _identification(p: RobotParams) -> _Identification:
+    return _Identification(p)
 
 
 def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = DEFAULT,
@@ -63,38 +125,19 @@ def payload_interval(q: Sequence[float], tau: Sequence[float], p: RobotParams = 
     """(m_lo, m_hi) [kg] inside PAYLOAD_RANGE with which efforts ``tau`` hold joints ``q`` at
     rest, each drive within ``tol`` of its limit plus ``slack`` [N.m, N, N.m]; None when no
     payload fits."""
-    m_a, m_b = PAYLOAD_RANGE
-    ga, gb = (model.gravity(q[0], q[1], q[2]) for model in _end_models(p))
-    lo, hi = m_a, m_b
-    for i in range(3):
-        span = gb[i] - ga[i]
-        if abs(span) < SENSITIVITY_MIN * p.tau_max[i]:
-            continue
-        k = span / (m_b - m_a)                      # effort per kg
-        band = tol * p.tau_max[i] + slack[i]
-        ends = ((tau[i] - ga[i] - band) / k + m_a, (tau[i] - ga[i] + band) / k + m_a)
-        lo, hi = max(lo, min(ends)), min(hi, max(ends))
-    if lo > hi:
-        return None
-    return (max(m_a, math.floor(lo / ROUND) * ROUND), min(m_b, math.ceil(hi / ROUND) * ROUND))
+    return _identification(p).interval(q, tau, tol, slack)
 
 
 def inertial_slack(q: Sequence[float], dqd: Sequence[float], h: float,
                    p: RobotParams = DEFAULT) -> tuple[float, float, float]:
     """INERTIA_SLACK |M(q)| |dqd| / h [N.m, N, N.m]: a bound on the effort that accelerates the arm
     by the speed change ``dqd`` per step h, with the larger inertia of the range's two ends."""
-    s3, c3 = math.sin(q[2]), math.cos(q[2])
-    rows = []
-    for model in _end_models(p):
-        m11, m12, m13, m22, m23, m33 = model.mass(q[1], s3, c3)
-        rows.append(((m11, m12, m13), (m12, m22, m23), (m13, m23, m33)))
-    return tuple(INERTIA_SLACK * sum(max(abs(r[i][j]) for r in rows) * abs(dqd[j]) for j in range(3)) / h
-                 for i in range(3))
+    return _identification(p).slack(q, dqd, h)
 
 
 def at_rest(qd: Sequence[float]) -> bool:
     """Whether every measured joint speed is below QD_REST."""
-    return all(abs(v) <= QD_REST for v in qd)
+    return abs(qd[0]) <= QD_REST and abs(qd[1]) <= QD_REST and abs(qd[2]) <= QD_REST
 
 
 class PayloadEstimate(Stateful):
@@ -109,6 +152,7 @@ class PayloadEstimate(Stateful):
 
     def __init__(self, params: RobotParams = DEFAULT):
         self.p = params
+        self._ident = _identification(params)
         self.reset()
 
     def reset(self) -> None:
@@ -120,15 +164,26 @@ class PayloadEstimate(Stateful):
                 sat: Sequence[bool], h: float) -> None:
         """One sample of the measured joints, speeds, efforts and saturation flags, h [s] after
         the one before."""
-        p = self.p
-        # a joint on an end stop is held by the stop, not by its drive
-        free = all(p.q_min[i] < q[i] < p.q_max[i] for i in range(3))
-        rest = at_rest(qd) and not any(sat) and free
-        dqd = tuple(qd[i] - self.qd[i] for i in range(3))
+        q0, q1, q2 = q[0], q[1], q[2]
+        v0, v1, v2 = qd[0], qd[1], qd[2]
+        last = self.qd
+        dqd = (v0 - last[0], v1 - last[1], v2 - last[2])
+        ident = self._ident
+        # at rest: every speed below QD_REST, no drive at its limit, and no joint on an end stop
+        # (a joint there is held by the stop, not by its drive)
+        rest = (at_rest(qd) and not (sat[0] or sat[1] or sat[2])
+                and ident.q_min[0] < q0 < ident.q_max[0] and ident.q_min[1] < q1 < ident.q_max[1]
+                and ident.q_min[2] < q2 < ident.q_max[2])
         if rest and self.resting:
-            worst = tuple(max(abs(a), abs(b)) for a, b in zip(dqd, self.dqd))
-            found = payload_interval(q, tau, p, slack=inertial_slack(q, worst, h, p))
+            prev = self.dqd
+            a, b = abs(dqd[0]), abs(prev[0])
+            w0 = b if b > a else a
+            a, b = abs(dqd[1]), abs(prev[1])
+            w1 = b if b > a else a
+            a, b = abs(dqd[2]), abs(prev[2])
+            w2 = b if b > a else a
+            found = ident.interval(q, tau, EFFORT_TOL, ident.slack(q, (w0, w1, w2), h))
             self.interval = PAYLOAD_RANGE if found is None else found
         self.resting = rest
-        self.qd = tuple(float(v) for v in qd)
+        self.qd = (float(v0), float(v1), float(v2))
         self.dqd = dqd
