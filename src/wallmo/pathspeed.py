@@ -85,6 +85,9 @@ class EffortModel(Stateful):
     def __init__(self, tau_max: float, tuning: RobustTuning = DEFAULT_TUNING):
         self.tau_max = float(tau_max)
         self.t = tuning
+        # the variances that depend only on the tuning and the limit
+        self._q_b2 = (tuning.q_b * self.tau_max) ** 2
+        self._r2 = (tuning.r * self.tau_max) ** 2
         self.reset()
 
     def reset(self) -> None:
@@ -94,14 +97,13 @@ class EffortModel(Stateful):
         self.n = 0
 
     def update(self, x: float, tau: float) -> None:
-        t, tm = self.t, self.tau_max
         p00, p01, p10, p11 = self.p
         if self.n:
-            p00 += (t.q_a * self.a) ** 2 + 1e-12
-            p11 += (t.q_b * tm) ** 2
+            p00 += (self.t.q_a * self.a) ** 2 + 1e-12
+            p11 += self._q_b2
         px0 = p00 * x + p01
         px1 = p10 * x + p11
-        den = (t.r * tm) ** 2 + x * px0 + px1
+        den = self._r2 + x * px0 + px1
         k0, k1 = px0 / den, px1 / den
         err = tau - (self.a * x + self.b)
         self.a += k0 * err
@@ -126,6 +128,10 @@ class JointEffortConstraint(Stateful):
         self.tau_max = float(tau_max)
         self.t = tuning
         self.model = EffortModel(tau_max, tuning)
+        # the effort levels that depend only on the tuning and the limit [N.m or N]
+        self._ident_tau = tuning.ident_eps * self.tau_max
+        self._a_min_tau = tuning.a_min * self.tau_max
+        self._rho_tau = tuning.rho * self.tau_max
         self.reset()
 
     def reset(self) -> None:
@@ -145,15 +151,15 @@ class JointEffortConstraint(Stateful):
     def identified(self) -> bool:
         """Whether a has been seen to move the effort by ident_eps of its limit."""
         m = self.model
-        return m.n >= 3 and abs(m.a) * (self.x_max - self.x_min) >= self.t.ident_eps * self.tau_max
+        return m.n >= 3 and abs(m.a) * (self.x_max - self.x_min) >= self._ident_tau
 
     def interval(self, x: float, tau: float, sat: bool) -> tuple[float, float]:
         """(lo, hi) of the next sdd; x is the sdd whose effort tau is."""
-        t, m, tm = self.t, self.model, self.tau_max
+        t, m = self.t, self.model
         a = m.a
         if sat:
             sg = 1.0 if tau > 0 else -1.0
-            trusted = (self.identified() and abs(a) > t.a_min * tm
+            trusted = (self.identified() and abs(a) > self._a_min_tau
                        and m.a_std() < t.confidence * abs(a) and sg * a * x > 0)
             if trusted:      # step back along the model's direction
                 bound = x - sg * math.copysign(1.0, a) * t.backoff * max(abs(x), t.seed)
@@ -164,10 +170,11 @@ class JointEffortConstraint(Stateful):
             if x < 0:
                 return 0.5 * x, math.inf
             return -math.inf, math.inf
-        if not self.identified() or abs(a) < t.a_min * tm:
+        if not self.identified() or abs(a) < self._a_min_tau:
             return -math.inf, math.inf
         b = tau - a * x
-        lo, hi = (-t.rho * tm - b) / a, (t.rho * tm - b) / a
+        # -(rho tm) is (-rho) tm exactly: a sign flip rounds nothing
+        lo, hi = (-self._rho_tau - b) / a, (self._rho_tau - b) / a
         return (hi, lo) if a < 0 else (lo, hi)
 
 
@@ -221,15 +228,20 @@ class RobustPathSpeed(Stateful):
         x = self.sdd[self.delay]     # the sdd whose efforts are measured now
         lo, hi, who_lo, who_hi = -math.inf, math.inf, 0, 0
         bounds = []
-        for i, j in enumerate(self.joints):
-            j.observe(x, tau[i], bool(sat[i]))
-            l, u = j.interval(x, tau[i], bool(sat[i]))
+        saturated = False
+        i = 0
+        for j in self.joints:
+            ti, si = tau[i], bool(sat[i])
+            i += 1
+            j.observe(x, ti, si)
+            l, u = j.interval(x, ti, si)
             bounds.append((l, u))
             if l > lo:
-                lo, who_lo = l, i + 1
+                lo, who_lo = l, i
             if u < hi:
-                hi, who_hi = u, i + 1
-        if any(sat):
+                hi, who_hi = u, i
+            saturated = saturated or si
+        if saturated:
             self.recovering = True
         want = (sd_joy - sd) / h
         sdd, limit = want, 0
