@@ -94,19 +94,8 @@ class _Identification:
         s3, c3 = math.sin(q[2]), math.cos(q[2])
         a = self.mass_a(q[1], s3, c3)
         b = self.mass_b(q[1], s3, c3)
-        # the larger magnitude of each entry over the two ends (the first end wins a tie, as max())
-        x, y = abs(a[0]), abs(b[0])
-        m11 = y if y > x else x
-        x, y = abs(a[1]), abs(b[1])
-        m12 = y if y > x else x
-        x, y = abs(a[2]), abs(b[2])
-        m13 = y if y > x else x
-        x, y = abs(a[3]), abs(b[3])
-        m22 = y if y > x else x
-        x, y = abs(a[4]), abs(b[4])
-        m23 = y if y > x else x
-        x, y = abs(a[5]), abs(b[5])
-        m33 = y if y > x else x
+        # each entry's larger magnitude over the two ends, max() pair by pair as before
+        m11, m12, m13, m22, m23, m33 = map(max, map(abs, a), map(abs, b))
         d0, d1, d2 = abs(dqd[0]), abs(dqd[1]), abs(dqd[2])
         # sum() of a tuple as before: its rounding differs from a + b + c on newer Pythons
         return (INERTIA_SLACK * sum((m11 * d0, m12 * d1, m13 * d2)) / h,
