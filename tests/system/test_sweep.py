@@ -151,9 +151,10 @@ def test_ctrl_c_ends_a_sweep_cleanly(built, tmp_path):
     import time
 
     p = subprocess.Popen([sys.executable, "-m", "wallmo.cli", "sweep", "--ssp", str(built["ssp"]),
-                          "--out", str(tmp_path), "--workers", "2", "--payloads", "12"],
+                          "--out", str(tmp_path), "--workers", "2", "--payloads", "200"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    assert p.stdout.readline().startswith("sweep: 36 cases")      # the cluster is up
+    # 600 cases, so that the sweep still runs when the signal comes (36 took under 3 s)
+    assert p.stdout.readline().startswith("sweep: 600 cases")     # the cluster is up
     time.sleep(3)
     assert p.poll() is None
     os.killpg(p.pid, signal.SIGINT)
