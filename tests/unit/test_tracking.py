@@ -152,7 +152,10 @@ UNSATURATED_LONG_REASON = (
 
 @pytest.mark.long
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
-    """Measured over the 2000 cases: max 0.4951 mm, no end stop."""
+    """Measured over the 2000 cases: max 0.4951 mm, no end stop.  The 1000-case sample (not run
+    here) holds one case above 0.5 mm: Slide - released at 117.2 kg from q0 (1.0296, 0.8418,
+    0.5274), stick ramp 0.192 s, hold 0.057 s: 0.602 mm (0.33 mm from the rounded values quoted
+    here, so it is sensitive to the start pose); the target is not met everywhere."""
     check_robust(2000)
 
 
