@@ -25,12 +25,13 @@ controller applies once per control period to its proposed path step:
   short of its limit: an arm running ahead of its reference brakes too.  A
   limited step is led by the guard (``lead = 0``), so the paper's leader is
   never asked for the stick's speed past the boundary.
-* ``payloads`` [kg] is PAYLOAD_RANGE unless the caller knows better: the
-  robust strategy passes the interval the controller identified from the
-  drives' holding efforts at rest (:mod:`wallmo.payload`), so that a light
-  panel is braked as hard as its drives allow (at 40 kg, 40.6 m/s^2 along
-  the paper's Lift instead of the whole range's 19.9).  The safe workspace
-  itself (the segment) stays defined at the whole range's worse end.
+* ``payloads`` [kg] is PAYLOAD_RANGE unless the caller knows better, e.g.
+  the interval the controller identified from the drives' holding efforts
+  at rest (:mod:`wallmo.payload`; at 40 kg that gives 40.6 m/s^2 along the
+  paper's Lift instead of the whole range's 19.9).  No strategy passes it
+  yet: braking that hard took a random Slide 0.55 mm off its path
+  (docs/mechanisms.md).  The safe workspace itself (the segment) stays
+  defined at the whole range's worse end.
 
 Mode 0 needs no guard of its own: it holds a pose latched from a measured,
 in-range state.  The operational-space correction only pulls the arm back

@@ -98,8 +98,13 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 #: The Lift-up cases compared with the safe bound, one per payload of study_cases.BOUND_PAYLOADS.
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
-#: (setpoint mode, payload).  The joint-limit guard brakes within the payload interval identified at
-#: rest and costs one or two 1 ms samples; what is left is the acceleration phase.
+#: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
+#: 0.3 m within the whole payload range's efforts (_GUARD); everywhere the acceleration phase loses
+#: time (_HELD_RAMP, _START).
+_GUARD = ("the joint-limit guard: it budgets its braking at the worse end of the whole payload range "
+          "(19.9 m/s^2 along this Lift, where a 40 kg arm could give 55.7), so it caps the speed before "
+          "0.3 m; braking within the payload interval identified at rest gained 7-8 % here but took a "
+          "random full-stick Slide 0.55 mm off its path (docs/mechanisms.md)")
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
               "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
@@ -114,13 +119,13 @@ _START = ("the start of a short motion: the planner's jerk limit ramps the path 
           "mode into saturation, gains at most 1 ms and leaves the path by 0.9-1.7 mm in the grid's "
           "Slides (docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
-    (HELD, 40.0): f"measured 1.174x: {_HELD_RAMP}",
-    (HELD, 60.0): f"measured 1.133x: {_HELD_RAMP}",
-    (HELD, 90.0): f"measured 1.099x: {_HELD_RAMP}",
+    (HELD, 40.0): f"measured 1.250x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.156x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 90.0): f"measured 1.104x: {_HELD_RAMP}",
     (HELD, 110.0): f"measured 1.088x: {_HELD_RAMP}",
     (HELD, 130.0): f"measured 1.082x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.091x: {_START}",
-    (InterpolatedSetpoint.id, 60.0): f"measured 1.068x: {_START}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.174x: {_GUARD}; and {_START}",
+    (InterpolatedSetpoint.id, 60.0): f"measured 1.097x: {_GUARD}; and {_START}",
 }
 
 

@@ -104,17 +104,26 @@ def test_a_light_payload_brakes_harder_than_the_whole_range():
         assert limits.path_brake(LIFT, s, 3.0, xe0, 1.0, payloads=PAYLOAD_RANGE)[0] == full
 
 
-def test_the_robust_lift_at_40_kg_is_faster_with_the_identified_payload():
-    """Lift up at 40 kg: the guard that brakes within the identified payload's efforts lets the
-    panel pass y0 + 0.3 m sooner than the old whole-range budget (measured 0.155 s against
-    0.165 s), with no end stop and the panel on its path."""
-    from wallmo import analysis
+def test_the_robust_guard_brakes_within_the_whole_payload_range():
+    """The robust strategy does not narrow its guard's budget to the identified interval: braking
+    within a 40-45 kg budget took the panel 0.55 mm off its path in a random full-stick Slide
+    (docs/mechanisms.md).  Its path step is the same whatever interval it is handed."""
+    from wallmo.strategies.robust import Robust
 
-    sc = scenarios.get("lift", payload=40.0, s_max=4.32, ramp=0.02, stop_time=0.18)
-    data = simulation.simulate_scenario(sc, "robust")
-    s = analysis.summary(data)
-    assert analysis.lift_time(data) <= 0.157
-    assert s["max_path_error_mm"] <= 0.5 and sum(s[f"end_stop_{i}_s"] for i in (1, 2, 3)) == 0
+    xe0 = forward(LIFT_Q0, DEFAULT)
+    steps = []
+    for payloads in (PAYLOAD_RANGE, (40.0, 45.0)):
+        law = Robust(DEFAULT)
+        law.reset()
+        u = Inputs(3, 1.0, 1.0, LIFT_Q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (False,) * 3, payloads)
+        s, sd, out = 0.0, 0.0, []
+        for _ in range(200):
+            step = law.path_step(LIFT, xe0, s, sd, 4.32, 1e-3, u)
+            s, sd = step.s, step.s_dot
+            out.append(step)
+        steps.append(out)
+    assert steps[0] == steps[1]
+    assert steps[0][-1].s > 0.1            # it has gone far enough for the guard to act
 
 
 def _guarded_lift_time(accel: float, payloads) -> float:

@@ -90,14 +90,12 @@ UNSATURATED_CASE = STEP_CASES["unsaturated"]
 @pytest.mark.parametrize("strategy", ["nominal", "robust"])
 def test_compensation_removes_the_error_proportional_to_the_step(strategy):
     """Measured (docs/results.md has the table): without compensation nominal's path error is
-    first order in the step (1.50 mm at 1 ms); with it 0.031 (nominal) and 0.050 mm (robust) at
+    first order in the step (1.50 mm at 1 ms); with it 0.031 (nominal) and 0.047 mm (robust) at
     1 ms, of order 1.99 and 2.4 from 1 to 2 ms, and below 1 ms at the floor that the drives'
     response to the stick's and the guard's changes of acceleration leaves (about 0.02 mm at any
     step).  Robust without compensation is no longer first order: its planner, which follows a
     bound moving with the path speed at once, lets joint 1 reach its limit at 1 and 2 ms
-    (0.70 / 0.42 / 2.74 mm at 0.5 / 1 / 2 ms), so only the compensation's gain is checked for it;
-    its floor with compensation also carries the guard's braking within the payload interval
-    identified at rest (0.047 mm with the whole range's budget)."""
+    (0.70 / 0.42 / 2.74 mm at 0.5 / 1 / 2 ms), so only the compensation's gain is checked."""
     def err(h, delay):
         return analysis.summary(simulate_scenario(scenarios.get("lift", step=h, h_int=1e-3, **UNSATURATED_CASE), strategy,
                                     delay=delay))["max_path_error_mm"]
@@ -107,6 +105,5 @@ def test_compensation_removes_the_error_proportional_to_the_step(strategy):
     if strategy == "nominal":
         assert 1.4 <= before[1e-3] <= 1.6
         assert math.log2(before[1e-3] / before[0.5e-3]) == pytest.approx(1.0, abs=0.2)
-        assert after[1e-3] <= 0.05
-    assert after[1e-3] <= before[1e-3] / 5
+    assert after[1e-3] <= min(0.05, before[1e-3] / 5)
     assert math.log2(after[2e-3] / after[1e-3]) >= 1.8

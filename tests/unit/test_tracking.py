@@ -1,4 +1,4 @@
-"""Tracking at full stick speed from random start poses (hypothesis), with the exchange delay
+"""Tracking at full stick speed from random start poses (a fixed seed), with the exchange delay
 compensated (wallmo.prediction).
 
 A case: a start pose anywhere in the guard's safe workspace (tests/profiles.random_start), a
@@ -14,7 +14,7 @@ tests/system/test_saturation.py).  Every case runs the nominal and the robust st
 
 Targets that the measurements miss are strict xfails that say by how much (the reasons below).
 
-The default suite runs 200 cases, ``-m long`` 2000 more.  The before/after table against the
+The default suite runs the first 200 cases, ``-m long`` the first 2000.  The before/after table against the
 communication step is in docs/results.md (``wallmo study``).
 """
 from __future__ import annotations
@@ -25,8 +25,6 @@ import random
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 
 from wallmo import analysis, scenarios
 from wallmo.params import PAYLOAD_RANGE
@@ -41,11 +39,18 @@ SWITCHES_PER_S = 5
 DURATION = 0.4       # s per case
 PRIMITIVES = ("move", "slide", "lift")
 
-#: (seeded Random for the start pose, payload [kg], primitive, direction, released, ramp [s],
-#: hold [s]).  The stick ramps no faster than the joystick's rule (50 /s).
-cases = st.tuples(st.integers(0, 2 ** 32 - 1).map(random.Random), st.floats(*PAYLOAD_RANGE),
-                  st.sampled_from(PRIMITIVES), st.sampled_from((1.0, -1.0)), st.booleans(),
-                  st.floats(0.02, 0.2), st.floats(0.001, 0.2))
+#: Seed of the cases: the same cases on every run and in every process (hypothesis's derandomized
+#: draws were seen to differ between a run of this module alone and one after other modules).
+SEED = 2017
+
+
+def draw_cases(n: int, seed: int = SEED):
+    """n cases: (seeded Random for the start pose, payload [kg], primitive, direction, released,
+    ramp [s], hold [s]).  The stick ramps no faster than the joystick's rule (50 /s)."""
+    rng = random.Random(seed)
+    for _ in range(n):
+        yield (random.Random(rng.getrandbits(32)), rng.uniform(*PAYLOAD_RANGE), rng.choice(PRIMITIVES),
+               rng.choice((1.0, -1.0)), rng.random() < 0.5, rng.uniform(0.02, 0.2), rng.uniform(0.001, 0.2))
 
 
 def scenario(case) -> tuple[scenarios.Scenario, str]:
@@ -69,7 +74,7 @@ def figures(r) -> dict:
 
 @functools.lru_cache(maxsize=None)
 def sample(n: int) -> tuple[dict, list[str]]:
-    """Run n derandomized cases; ({strategy: [figures]}, the robust cases above the switch target,
+    """Run the first n cases of draw_cases; ({strategy: [figures]}, the robust cases above the switch target,
     the unsaturated cases above UNSATURATED_MM).
 
     Every target is counted over all cases (each failing case printed with what reproduces it)
@@ -80,11 +85,9 @@ def sample(n: int) -> tuple[dict, list[str]]:
     off_path: list[str] = []
     robust_off: list[str] = []
 
-    @settings(max_examples=n, deadline=None, derandomize=True, database=None,
-              suppress_health_check=[HealthCheck.too_slow])
-    @given(cases)
-    def body(case):
+    def body(k, case):
         sc, label = scenario(case)
+        label = f"case {k}: {label}"
         for strategy in seen:
             f = figures(simulate_scenario(sc, strategy))
             seen[strategy].append(f)
@@ -96,7 +99,8 @@ def sample(n: int) -> tuple[dict, list[str]]:
                 if f["switches_per_s"] > SWITCHES_PER_S:
                     switching.append(f"{label}: {f['switches_per_s']} switches in a second")
 
-    body()
+    for k, case in enumerate(draw_cases(n)):
+        body(k, case)
     for strategy, rows in seen.items():
         free = [f["error_mm"] for f in rows if not f["saturated"]]
         print(f"{strategy}: {len(rows)} cases, {len(free)} unsaturated (max path error "
@@ -120,13 +124,9 @@ def check_robust(n: int) -> None:
 def check_tracking(n: int) -> None:
     seen, _, off_path, _ = sample(n)
     for strategy, rows in seen.items():
-        # the unsaturated bound must have been tested, not only stated.  Robust's share is small:
-        # its joint-limit guard brakes within the efforts of the payload identified at rest, so
-        # at full stick a drive reaches its limit in most cases (measured 4 unsaturated of 200,
-        # 32 of 1000; 29 of 200 with the whole payload range's braking budget)
+        # the unsaturated bound must have been tested, not only stated
         free = [f for f in rows if not f["saturated"]]
-        floor = n // 40 if strategy == "nominal" else n // 100
-        assert len(free) >= floor, f"{strategy}: only {len(free)} unsaturated cases of {len(rows)}"
+        assert len(free) >= n // 40, f"{strategy}: only {len(free)} unsaturated cases of {len(rows)}"
     assert not off_path, off_path
 
 
@@ -143,19 +143,19 @@ def test_random_poses_robust_switches_at_most_5_per_s():
 
 
 UNSATURATED_LONG_REASON = (
-    "measured over the 2000 cases: 1 unsaturated robust case above 0.1 mm, Lift - held at 74.8 kg "
-    "from q0 (0.6488, 0.7334, 1.3394), stick ramp 0.067 s: 0.1304 mm (0.031 mm when the guard brakes "
-    "within the whole payload range's efforts).  The guard brakes within the efforts of the payload "
-    "identified at rest, harder than before, and its cap reverses the path acceleration within a "
-    "step, which the drives follow with their lag; every other unsaturated case within 0.1 mm")
+    "measured over the 2000 cases: 6 unsaturated cases above 0.1 mm, 5 of them robust (max 0.1499 mm, "
+    "case 629: Slide + released at 45.8 kg, stick ramp 0.177 s, hold 0.127 s; four of the five are "
+    "Slides at 41-65 kg) and 1 nominal (0.1244 mm, case 1423: Lift - held at 85.7 kg); the cause is "
+    "not isolated yet")
+ROBUST_LONG_REASON = (
+    "measured over the 2000 cases: no end stop, at most 5 leader switches in a second; above 0.5 mm in "
+    "1: case 421, Slide + released at 129.4 kg from q0 (1.2824, 1.1035, 0.2052), stick ramp 0.038 s, "
+    "hold 0.165 s: 0.5630 mm")
 
 
 @pytest.mark.long
+@pytest.mark.xfail(strict=True, reason=ROBUST_LONG_REASON)
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
-    """Measured over the 2000 cases: max 0.4951 mm, no end stop.  The 1000-case sample (not run
-    here) holds one case above 0.5 mm: Slide - released at 117.2 kg from q0 (1.0296, 0.8418,
-    0.5274), stick ramp 0.192 s, hold 0.057 s: 0.602 mm (0.33 mm from the rounded values quoted
-    here, so it is sensitive to the start pose); the target is not met everywhere."""
     check_robust(2000)
 
 

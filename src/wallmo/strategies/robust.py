@@ -37,12 +37,15 @@ class Robust(Strategy):
 
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
-        # the guard brakes within the efforts of the payloads the controller has identified
-        q, p, payloads = u.q, self.p, u.payloads
+        # The guard brakes within the efforts of the whole payload range, not of the interval the
+        # controller has identified (u.payloads): braking that hard, its cap reverses the path
+        # acceleration within a step and took the panel 0.55 mm off its path in a random
+        # full-stick Slide (docs/mechanisms.md).
+        q, p = u.q, self.p
         # The workspace guard caps the joystick's demand, which the planner then follows
         # within the drives' efforts (cutting the planner's own speed would step the efforts).
         sd_dem = guard_path(prim, s_prev=s, lead=0, s=s + s_dot_stick * h, s_dot=s_dot_stick, xe0=xe0,
-                            h=h, q=q, p=p, s_dot_stick=s_dot_stick, payloads=payloads)[2]
+                            h=h, q=q, p=p, s_dot_stick=s_dot_stick)[2]
         planner = self.planner
         sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h)
         sd = sd_dem if planner.free else s_dot + sdd * h
@@ -53,6 +56,6 @@ class Robust(Strategy):
         lead = planner.lead
         # the demand is guarded already: this is the last resort, and lead stays the planner's
         s_new, sd = guard_path(prim, s_prev=s, lead=lead, s=s + sd * h, s_dot=sd, xe0=xe0, h=h, q=q,
-                               p=p, s_dot_stick=0.0, payloads=payloads)[1:]
+                               p=p, s_dot_stick=0.0)[1:]
         return PathStep(lead, s_new, sd,
                         k_normal=planner.t.k_normal if planner.recovering else 0.0)

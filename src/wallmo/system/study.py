@@ -583,7 +583,7 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
     a_full = min(path_brake(LIFT, s, 0.0, xe0, 1.0)[0] for s in np.linspace(0.0, s_end, 45))
     light = payload_interval(LIFT_Q0, arm_model(DEFAULT.with_payload(40.0)).gravity(*LIFT_Q0))
     a_guard = min(path_brake(LIFT, s, 0.0, xe0, 1.0, payloads=light)[0] for s in np.linspace(0.0, s_end, 45))
-    cap_03 = stop_speed(a_guard, s_end - scenarios.LIFT_DISTANCE, scenarios.STEP)
+    cap_03 = stop_speed(a_full, s_end - scenarios.LIFT_DISTANCE, scenarios.STEP)
     sd_40, a_40 = to.safe_motion_at(40.0, scenarios.LIFT_DISTANCE)
     table = [[r["payload_kg"], r["lift_time_s"] / r["time_ratio"], r["lift_time_s"] / r["time_ratio_safe"],
               r["lift_time_s"], r["time_ratio"], r["time_ratio_safe"], r["path_error_mm"],
@@ -605,12 +605,13 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
         "",
         "Only at the light payloads is the arm fast enough that it must start braking for q2's "
         "range before 0.3 m; from 90 kg on the two bounds are equal. The guard brakes within "
-        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at both ends of the payload "
-        "interval the controller identifies from its drives' holding efforts at rest before the "
-        "primitive (`wallmo.payload`; it is not told the payload). At 40 kg that interval is "
-        f"{light[0]:g}-{light[1]:g} kg and the budget along this path {a_guard:.3g} m/s^2 (the whole "
-        f"range's worse end, used until the payload is identified: {a_full:.3g} m/s^2), which caps "
-        f"the path speed at {cap_03:.3g} m/s at 0.3 m. The safe optimal motion at 40 kg brakes at up to "
+        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at the worse end of the whole "
+        f"payload range (the controller is not told the payload): {a_full:.3g} m/s^2 along this path, "
+        f"which caps the path speed at {cap_03:.3g} m/s at 0.3 m. Within the interval the controller "
+        "identifies from its drives' holding efforts at rest (`wallmo.payload`; at 40 kg "
+        f"{light[0]:g}-{light[1]:g} kg) the budget would be {a_guard:.3g} m/s^2, but a guard braking that "
+        "hard took a random full-stick Slide off its path (docs/mechanisms.md), so no guard uses it. "
+        "The safe optimal motion at 40 kg brakes at up to "
         f"{a_40:.3g} m/s^2 and passes 0.3 m at {sd_40:.3g} m/s.",
         "",
     ]
