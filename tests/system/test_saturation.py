@@ -103,7 +103,7 @@ BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for 
 #: time (_HELD_RAMP, _START).
 _GUARD = ("the joint-limit guard: it budgets its braking at the worse end of the whole payload range "
           "(19.9 m/s^2 along this Lift, where a 40 kg arm could give 55.7), so it caps the speed before "
-          "0.3 m; braking within the payload interval identified at rest gained 7-8 % here but took a "
+          "0.3 m; braking within the payload interval identified at rest gained 2-7 % here but took a "
           "random full-stick Slide 0.55 mm off its path (docs/mechanisms.md)")
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
