@@ -304,7 +304,7 @@ class _GuardedPrimitive:
         return bound
 
     def can_bind(self, s_prev: float, s: float, s_dot: float, ds: float, s_dot_stick: float,
-                 direction: float, room: float, h: float, q) -> bool:
+                 direction: float, room: float, h: float, q, rise: float = 0.0) -> bool:
         """False when guard_path surely returns the proposed step unchanged, from bounds alone.
 
         Each drive's budget is at least BRAKE_SHARE (tau_max - |g| - |A| v^2) / |M r| (the
@@ -331,11 +331,11 @@ class _GuardedPrimitive:
             a = min(a, BRAKE_SHARE * left / k)
         if not a > 0.0:
             return True
-        # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v h / 2 (see
-        # stop_speed), fits into each room; v a little above the speed, clear of any rounding
+        # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v (h + rise) / 2
+        # (see stop_speed), fits into each room; v a little above the speed, clear of any rounding
         v = max(abs(s_dot), abs(ds) / h, abs(s_dot_stick) if s_dot_stick * direction > 0 else 0.0)
         v *= 1.0 + 1e-6
-        stop = v * v / (2.0 * a) + 0.5 * v * h
+        stop = v * v / (2.0 * a) + 0.5 * v * (h + rise)
         if stop > room:
             return True
         for i in range(3):
@@ -376,6 +376,11 @@ def stop_speed(a: float, room: float, h: float) -> float:
     The discrete stopping distance from speed v is v^2 / (2 a) + v h / 2, so
     v = sqrt((a h / 2)^2 + 2 a room) - a h / 2; a path that keeps to it slows by
     exactly a h per step and comes to rest at the end of its room.
+
+    A brake that builds up from zero to a over a time r, at a constant rate, and is held
+    then, stops from v in v^2 / (2 a) + v r / 2 (for v >= a r; below, in v sqrt(v r / a),
+    which is less): stop_speed(a, room, h + r) is the largest speed from which such a brake,
+    taken in steps of h, still stops within ``room``.
     """
     if room <= 0.0 or a <= 0.0:
         return 0.0
@@ -387,7 +392,7 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
                  h: float, p: RobotParams = DEFAULT) -> float:
     """Largest |s_dot| at which each joint, from its *measured* position q, can still stop
     MARGIN short of the limit it moves towards, braking at a_s along the path (rates = dq/ds;
-    the joint's room is taken along the path at its current rate)."""
+    the joint's room is taken along the path at its current rate; h as in stop_speed)."""
     cap = math.inf
     for i in range(3):
         v = direction * rates[i]
@@ -400,15 +405,17 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
-               s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE
-               ) -> tuple[int, float, float]:
+               s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE,
+               rise: float = 0.0) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
     ``q`` the measured joints.  ``s_dot_stick`` is the path speed the stick asks
     for when the strategy commands a leading joint at that speed (the paper's
     law), else 0.  ``payloads`` [kg] is the payload interval the braking budget
-    is taken at (its worse end).  Returns the step unchanged when it is safe; otherwise lead
+    is taken at (its worse end).  ``rise`` [s]: the cap leaves room for a brake that builds
+    up from zero to the budget over ``rise`` (see stop_speed), for a path whose acceleration
+    cannot turn round within a step; 0 caps for a full brake from the next step.  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
@@ -427,7 +434,7 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
-    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q):
+    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q, rise):
         return lead, s, s_dot
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
@@ -437,7 +444,8 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     a_rest = min(a_rest, guarded.end_brake[direction])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
     a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction))
-    cap = min(stop_speed(a, room, h), measured_cap(q, rates, direction, a, h, p))
+    h_stop = h + rise
+    cap = min(stop_speed(a, room, h_stop), measured_cap(q, rates, direction, a, h_stop, p))
     stick_towards_end = s_dot_stick * direction > 0
     if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi
             and (abs(s_dot_stick) <= cap or not stick_towards_end)):

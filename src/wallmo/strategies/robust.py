@@ -18,6 +18,10 @@ from ..primitives import Pose, Primitive
 from ..state import Field
 from .base import Inputs, PathStep, Strategy
 
+#: Time [s] the demand guard leaves the planner to build up its brake from zero to the guard's
+#: budget (measured: 0.01 s left a random Slide 0.47 mm off its path, 0.04 s cost 2 % of the Lift).
+DEMAND_RISE = 0.02
+
 
 class Robust(Strategy):
     """The joystick's path speed, its acceleration planned by :class:`RobustPathSpeed`."""
@@ -37,15 +41,16 @@ class Robust(Strategy):
 
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
-        # The guard brakes within the efforts of the whole payload range, not of the interval the
-        # controller has identified (u.payloads): braking that hard, its cap reverses the path
-        # acceleration within a step and took the panel 0.55 mm off its path in a random
-        # full-stick Slide (docs/mechanisms.md).
         q, p = u.q, self.p
         # The workspace guard caps the joystick's demand, which the planner then follows
         # within the drives' efforts (cutting the planner's own speed would step the efforts).
+        # It brakes within the payload interval the controller has identified, and leaves the
+        # planner DEMAND_RISE to build up that brake: the planner's jerk limit cannot turn the
+        # path's acceleration round within a step, and the last resort below would then clip
+        # the path at the full budget, which the drives do not follow.
         sd_dem = guard_path(prim, s_prev=s, lead=0, s=s + s_dot_stick * h, s_dot=s_dot_stick, xe0=xe0,
-                            h=h, q=q, p=p, s_dot_stick=s_dot_stick)[2]
+                            h=h, q=q, p=p, s_dot_stick=s_dot_stick, payloads=u.payloads,
+                            rise=DEMAND_RISE)[2]
         planner = self.planner
         sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h)
         sd = sd_dem if planner.free else s_dot + sdd * h
@@ -56,6 +61,6 @@ class Robust(Strategy):
         lead = planner.lead
         # the demand is guarded already: this is the last resort, and lead stays the planner's
         s_new, sd = guard_path(prim, s_prev=s, lead=lead, s=s + sd * h, s_dot=sd, xe0=xe0, h=h, q=q,
-                               p=p, s_dot_stick=0.0)[1:]
+                               p=p, s_dot_stick=0.0, payloads=u.payloads)[1:]
         return PathStep(lead, s_new, sd,
                         k_normal=planner.t.k_normal if planner.recovering else 0.0)
