@@ -63,7 +63,7 @@ def reference_brake(prim, s, s_dot, xe0, direction, p, payloads):
     return best, r
 
 
-def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, payloads):
+def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, payloads, rise):
     ds = s - s_prev
     asked = s_dot_stick if s_dot_stick != 0.0 else (s_dot if s_dot != 0.0 else ds / h)
     if asked == 0.0 and ds == 0.0:
@@ -79,7 +79,8 @@ def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, 
     a_rest = min(a_rest, reference_brake(prim, s_end, 0.0, xe0, direction, p, payloads)[0])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), limits.stop_speed(a_rest, room, h))
     a = min(a_rest, reference_brake(prim, s_prev, v, xe0, direction, p, payloads)[0])
-    cap = min(limits.stop_speed(a, room, h), limits.measured_cap(q, rates, direction, a, h, p))
+    # a brake built up over rise stops within v^2 / (2 a) + v (h + rise) / 2
+    cap = min(limits.stop_speed(a, room, h + rise), limits.measured_cap(q, rates, direction, a, h + rise, p))
     stick_towards_end = s_dot_stick * direction > 0
     if (abs(s_dot) <= cap and abs(ds) <= cap * h * (1 + 1e-12) and s_lo <= s <= s_hi
             and (abs(s_dot_stick) <= cap or not stick_towards_end)):
@@ -100,9 +101,10 @@ def same(a, b) -> bool:
 STARTS = (LIFT_Q0, INSTALL_Q0, START[("move", -1)], START[("slide", 1)])
 
 
+@pytest.mark.parametrize("rise", [0.0, 0.02])
 @pytest.mark.parametrize("payloads", [PAYLOAD_RANGE, (40.0, 60.0), (118.0, 130.0)])
 @pytest.mark.parametrize("prim", (MOVE, SLIDE, LIFT), ids=lambda p: p.name)
-def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads):
+def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads, rise):
     rng = random.Random(f"{prim.name}{payloads}")
     p = DEFAULT
     skipped = bound = 0
@@ -119,7 +121,7 @@ def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads):
             q = tuple(v + rng.gauss(0.0, 0.01) for v in on_path)
             lead = rng.choice((0, 1, 2, 3))
             kw = dict(s_prev=s_prev, lead=lead, s=s, s_dot=s_dot, xe0=xe0, h=H, q=q, p=p,
-                      s_dot_stick=stick, payloads=payloads)
+                      s_dot_stick=stick, payloads=payloads, rise=rise)
             want = reference_guard(prim, **kw)
             assert same(limits.guard_path(prim, **kw), want), kw
             bound += want != (lead, s, s_dot)
@@ -127,7 +129,7 @@ def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads):
             direction = 1.0 if (ds if ds != 0.0 else s_dot) > 0 else -1.0
             g = limits._guarded(prim, xe0, p, payloads)
             room = max(0.0, direction * ((g.s_hi if direction > 0 else g.s_lo) - s_prev))
-            skipped += not g.can_bind(s_prev, s, s_dot, ds, stick, direction, room, H, q)
+            skipped += not g.can_bind(s_prev, s, s_dot, ds, stick, direction, room, H, q, rise)
             for sd in (0.0, s_dot):
                 assert same(limits.path_brake(prim, s_prev, sd, xe0, direction, p, payloads=payloads),
                             reference_brake(prim, s_prev, sd, xe0, direction, p, payloads))

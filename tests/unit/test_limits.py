@@ -97,6 +97,45 @@ def test_guarded_path_brakes_within_its_budget_and_stops_at_the_boundary(prim, s
     assert 0.9 < worst <= 1.0 + 1e-3
 
 
+@pytest.mark.parametrize("rise", [0.005, 0.02, 0.05])
+@pytest.mark.parametrize("a", [5.0, 20.0, 60.0])
+def test_a_brake_built_up_over_rise_stops_within_the_room(a, rise):
+    """From stop_speed(a, room, h + rise), a brake that grows by a h / rise per step of h up to a
+    (never more) stops within the room, and that cap is below the one with rise 0."""
+    for room in (1e-4, 1e-3, 0.01, 0.1, 1.0):
+        v = limits.stop_speed(a, room, H + rise)
+        assert v <= limits.stop_speed(a, room, H)
+        s, k = 0.0, 0
+        while v > 0.0:
+            k += 1
+            v = max(0.0, v - min(a, a * k * H / rise) * H)
+            s += v * H
+        assert s <= room * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("prim, sd0", [(LIFT, 3.0), (SLIDE, -3.0), (MOVE, 1.5)],
+                         ids=lambda x: getattr(x, "name", x))
+def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0):
+    """Along a path guarded with rise > 0 (the robust strategy's demand guard), the guard
+    without rise (its last resort) passes every step unchanged, and the path still ends at
+    rest inside the segment."""
+    xe0 = forward(LIFT_Q0)
+    lo, hi = limits.path_interval(prim, xe0)
+    end = hi if sd0 > 0 else lo
+    s = 0.0
+    for _ in range(20000):
+        q = joints(prim, s, xe0)
+        _, s_new, sd_new = limits.guard_path(prim, s_prev=s, lead=0, s=s + sd0 * H, s_dot=sd0, xe0=xe0,
+                                             h=H, q=q, s_dot_stick=sd0, rise=0.02)
+        assert limits.guard_path(prim, s_prev=s, lead=0, s=s_new, s_dot=sd_new, xe0=xe0, h=H,
+                                 q=q)[1:] == (s_new, sd_new)
+        assert (s_new - end) * math.copysign(1, sd0) <= 1e-12
+        s = s_new
+        if abs(sd_new) < 1e-9:
+            break
+    assert s == pytest.approx(end, abs=1e-6)
+
+
 @pytest.mark.parametrize("prim", PRIMS, ids=lambda p: p.name)
 @pytest.mark.parametrize("direction", [1.0, -1.0])
 def test_braking_budget_is_within_the_drive_limits_by_inverse_dynamics(prim, direction):

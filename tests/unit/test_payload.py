@@ -104,26 +104,35 @@ def test_a_light_payload_brakes_harder_than_the_whole_range():
         assert limits.path_brake(LIFT, s, 3.0, xe0, 1.0, payloads=PAYLOAD_RANGE)[0] == full
 
 
-def test_the_robust_guard_brakes_within_the_whole_payload_range():
-    """The robust strategy does not narrow its guard's budget to the identified interval: braking
-    within a 40-45 kg budget took the panel 0.55 mm off its path in a random full-stick Slide
-    (docs/mechanisms.md).  Its path step is the same whatever interval it is handed."""
+def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_to_build_up():
+    """The robust strategy brakes for the segment's end within the identified interval's efforts,
+    so a light panel handed a light interval gets further up the Lift; and its demand guard
+    leaves room for a brake that builds up over DEMAND_RISE, so the last resort finds nothing to
+    clip (the efforts here are those of an arm at rest: the planner identifies no bound and
+    only its growth limit shapes the path)."""
     from wallmo.strategies.robust import Robust
 
     xe0 = forward(LIFT_Q0, DEFAULT)
-    steps = []
+    s_lo, s_hi = limits.path_interval(LIFT, xe0)
+    paths = []
     for payloads in (PAYLOAD_RANGE, (40.0, 45.0)):
         law = Robust(DEFAULT)
         law.reset()
         u = Inputs(3, 1.0, 1.0, LIFT_Q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (False,) * 3, payloads)
         s, sd, out = 0.0, 0.0, []
-        for _ in range(200):
-            step = law.path_step(LIFT, xe0, s, sd, 4.32, 1e-3, u)
+        for _ in range(400):
+            q = inverse(LIFT.pose(s, xe0), check_limits=False)
+            step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u._replace(q=q))
+            # the last resort at the interval's budget passes the planner's step unchanged
+            assert limits.guard_path(LIFT, s_prev=s, lead=step.lead, s=step.s, s_dot=step.s_dot,
+                                     xe0=xe0, h=H, q=q, payloads=payloads)[1:] == (step.s, step.s_dot)
             s, sd = step.s, step.s_dot
-            out.append(step)
-        steps.append(out)
-    assert steps[0] == steps[1]
-    assert steps[0][-1].s > 0.1            # it has gone far enough for the guard to act
+            out.append(s)
+        assert s_lo <= s <= s_hi and abs(sd) < 1e-6     # (all but) at rest inside the segment
+        paths.append(out)
+    whole, light = paths
+    # the light interval passes 0.3 m sooner
+    assert min(k for k, s in enumerate(light) if s >= 0.3) < min(k for k, s in enumerate(whole) if s >= 0.3)
 
 
 def _guarded_lift_time(accel: float, payloads) -> float:
