@@ -28,10 +28,14 @@ controller applies once per control period to its proposed path step:
 * ``payloads`` [kg] is PAYLOAD_RANGE unless the caller knows better, e.g.
   the interval the controller identified from the drives' holding efforts
   at rest (:mod:`wallmo.payload`; at 40 kg that gives 40.6 m/s^2 along the
-  paper's Lift instead of the whole range's 19.9).  No strategy passes it
-  yet: braking that hard took a random Slide 0.55 mm off its path
-  (docs/mechanisms.md).  The safe workspace itself (the segment) stays
-  defined at the whole range's worse end.
+  paper's Lift instead of the whole range's 19.9), as the robust strategy
+  passes it.  The safe workspace itself (the segment) stays defined at the
+  whole range's worse end.
+* ``rise`` [s] leaves room for a brake that builds up from zero to the budget
+  over that time (:func:`stop_speed`): a path whose acceleration cannot turn
+  round within a step (the robust planner's jerk limit) then meets the cap
+  early enough to brake as it can, instead of being clipped at the full budget
+  by a guard without rise.
 
 Mode 0 needs no guard of its own: it holds a pose latched from a measured,
 in-range state.  The operational-space correction only pulls the arm back

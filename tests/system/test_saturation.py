@@ -99,12 +99,13 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
 #: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
-#: 0.3 m within the whole payload range's efforts (_GUARD); everywhere the acceleration phase loses
+#: 0.3 m (_GUARD); everywhere the acceleration phase loses
 #: time (_HELD_RAMP, _START).
-_GUARD = ("the joint-limit guard: it budgets its braking at the worse end of the whole payload range "
-          "(19.9 m/s^2 along this Lift, where a 40 kg arm could give 55.7), so it caps the speed before "
-          "0.3 m; braking within the payload interval identified at rest gained 2-7 % here but took a "
-          "random full-stick Slide 0.55 mm off its path (docs/mechanisms.md)")
+_GUARD = ("the joint-limit guard: it brakes within the efforts of the payload interval identified at "
+          "rest (40.6 m/s^2 along this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and "
+          "caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
+          "0.3 m (the whole range's 19.9 m/s^2 took 1.250x / 1.156x held, 1.174x / 1.097x interpolated "
+          "at 40 / 60 kg; docs/mechanisms.md)")
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
               "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
@@ -119,13 +120,13 @@ _START = ("the start of a short motion: the planner's jerk limit ramps the path 
           "mode into saturation, gains at most 1 ms and leaves the path by 0.9-1.7 mm in the grid's "
           "Slides (docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
-    (HELD, 40.0): f"measured 1.250x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 60.0): f"measured 1.156x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 40.0): f"measured 1.174x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.139x: {_GUARD}; and {_HELD_RAMP}",
     (HELD, 90.0): f"measured 1.104x: {_HELD_RAMP}",
     (HELD, 110.0): f"measured 1.088x: {_HELD_RAMP}",
     (HELD, 130.0): f"measured 1.082x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.174x: {_GUARD}; and {_START}",
-    (InterpolatedSetpoint.id, 60.0): f"measured 1.097x: {_GUARD}; and {_START}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.091x: {_GUARD}; and {_START}",
+    (InterpolatedSetpoint.id, 60.0): f"measured 1.074x: {_GUARD}; and {_START}",
 }
 
 

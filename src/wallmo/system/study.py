@@ -24,6 +24,7 @@ from ..drives import HELD, SETPOINT_MODES
 from ..dynamics import arm_model
 from ..kinematics import forward
 from ..limits import BRAKE_SHARE, LOAD_MAX, MARGIN, path_brake, stop_speed
+from ..strategies.robust import DEMAND_RISE
 from ..params import DEFAULT
 from ..payload import payload_interval
 from ..prediction import JACOBI_DELAY
@@ -605,12 +606,13 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
         "",
         "Only at the light payloads is the arm fast enough that it must start braking for q2's "
         "range before 0.3 m; from 90 kg on the two bounds are equal. The guard brakes within "
-        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at the worse end of the whole "
-        f"payload range (the controller is not told the payload): {a_full:.3g} m/s^2 along this path, "
-        f"which caps the path speed at {cap_03:.3g} m/s at 0.3 m. Within the interval the controller "
-        "identifies from its drives' holding efforts at rest (`wallmo.payload`; at 40 kg "
-        f"{light[0]:g}-{light[1]:g} kg) the budget would be {a_guard:.3g} m/s^2, but a guard braking that "
-        "hard took a random full-stick Slide off its path (docs/mechanisms.md), so no guard uses it. "
+        f"{BRAKE_SHARE:g} of the effort each drive has left after gravity, at the worse end of the payload "
+        "interval the controller identifies from its drives' holding efforts at rest (`wallmo.payload`; "
+        "the whole payload range until then, as the controller is not told the payload): at 40 kg "
+        f"{light[0]:g}-{light[1]:g} kg and {a_guard:.3g} m/s^2 along this path, where the whole range's "
+        f"worse end gives {a_full:.3g} m/s^2 and would cap the path speed at {cap_03:.3g} m/s at 0.3 m. "
+        "The robust strategy's guard on the joystick's demand leaves the planner "
+        f"{DEMAND_RISE * 1000:g} ms to build up that brake (docs/mechanisms.md). "
         "The safe optimal motion at 40 kg brakes at up to "
         f"{a_40:.3g} m/s^2 and passes 0.3 m at {sd_40:.3g} m/s.",
         "",
