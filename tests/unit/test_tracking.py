@@ -143,19 +143,17 @@ def test_random_poses_robust_switches_at_most_5_per_s():
 
 
 UNSATURATED_LONG_REASON = (
-    "measured over the 2000 cases: 6 unsaturated cases above 0.1 mm, 5 of them robust (max 0.1499 mm, "
-    "case 629: Slide + released at 45.8 kg, stick ramp 0.177 s, hold 0.127 s; four of the five are "
-    "Slides at 41-65 kg) and 1 nominal (0.1244 mm, case 1423: Lift - held at 85.7 kg); the cause is "
-    "not isolated yet")
-ROBUST_LONG_REASON = (
-    "measured over the 2000 cases: no end stop, at most 5 leader switches in a second; above 0.5 mm in "
-    "1: case 421, Slide + released at 129.4 kg from q0 (1.2824, 1.1035, 0.2052), stick ramp 0.038 s, "
-    "hold 0.165 s: 0.5630 mm")
+    "measured over the 2000 cases: 3 unsaturated cases above 0.1 mm, 2 of them robust (0.4519 mm, "
+    "case 687: Slide + held at 41.0 kg from q0 (1.2503, 1.0178, 0.3049), stick ramp 0.145 s: braking "
+    "within the interval identified at 41 kg the guard lets this Slide reach 2.2 rad/s, where the whole "
+    "range's budget held it below 0.77 (0.127 mm), and the pose leaves the path while joint 1 "
+    "accelerates at 0.99 of its limit; 0.1710 mm, case 1294: Lift - released at 57.8 kg) and 1 nominal "
+    "(0.1244 mm, case 1423: Lift - held at 85.7 kg)")
 
 
 @pytest.mark.long
-@pytest.mark.xfail(strict=True, reason=ROBUST_LONG_REASON)
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
+    """Measured: 0.4585 mm worst (case 882, Slide - released at 112.8 kg), no end stop."""
     check_robust(2000)
 
 
