@@ -58,7 +58,9 @@ class Controller(Stateful):
     """Path generator + operational-space controller for one of the strategies.
 
     Args:
-        strategy: a name or id of :data:`STRATEGY_IDS`: "nominal" (0), "paper" (1) or "robust" (2).
+        strategy: a name or id of :data:`STRATEGY_IDS`: "nominal" (0), "paper" (1) or "robust" (2),
+            or a Strategy object (a law outside that table, made with the same params and delay,
+            e.g. a path-speed profile planned offline).
         s_max: maximum path speeds (Move [m/s], Slide [rad/s], Lift [m/s]).
         kp: operational-space gains P = diag(kp) [1/s]; default Table 5.
         params: kinematic parameters (the controller uses no dynamics).
@@ -81,10 +83,11 @@ class Controller(Stateful):
              Field("x_ref"), Field("y_ref"), Field("theta_ref"), Field("predictor", Predictor),
              Field("payload", PayloadEstimate), Field("strategy", Strategy))
 
-    def __init__(self, strategy: int | str = "nominal", s_max: Sequence[float] = OPERATOR_S_MAX,
+    def __init__(self, strategy: int | str | Strategy = "nominal", s_max: Sequence[float] = OPERATOR_S_MAX,
                  kp: Sequence[float] | None = None, params: RobotParams = DEFAULT,
                  delay: int | None = JACOBI_DELAY, setpoint_mode: int | str = HELD):
-        law = STRATEGIES[STRATEGY_IDS[strategy_name(strategy)]]
+        if not isinstance(strategy, Strategy):
+            strategy_name(strategy)         # ValueError for an unknown name or id, before the rest
         s_max = tuple(float(v) for v in s_max)
         if len(s_max) != 3 or not all(math.isfinite(v) and v >= 0 for v in s_max):
             raise ValueError(f"s_max = {s_max!r} must be 3 finite speeds >= 0 "
@@ -100,7 +103,8 @@ class Controller(Stateful):
         self.predictor = Predictor(self.delay, params, setpoint_mode)
         #: the payload interval identified from the measured efforts at rest
         self.payload = PayloadEstimate(params)
-        self.strategy: Strategy = law(params, self.delay)
+        self.strategy: Strategy = (strategy if isinstance(strategy, Strategy) else
+                                   STRATEGIES[STRATEGY_IDS[strategy_name(strategy)]](params, self.delay))
         self.reset()
 
     def reset(self) -> None:

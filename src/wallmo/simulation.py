@@ -19,6 +19,7 @@ from .controller import Controller, Inputs
 from .plant import Plant
 from .scenarios import Scenario, get
 from .signals import BOOL_FIELDS, FIELDS, INT_FIELDS
+from .strategies import Strategy
 
 #: numpy dtype of a result: one field per :data:`FIELDS`.
 DTYPE = np.dtype([(f, np.int32 if f in INT_FIELDS else np.bool_ if f in BOOL_FIELDS
@@ -47,8 +48,10 @@ def simulate(scenario: str | Scenario = "lift", strategy: str | int = "nominal",
     return simulate_scenario(sc, strategy)
 
 
-def simulate_scenario(sc: Scenario, strategy: str | int = "nominal", **controller: Any) -> np.ndarray:
-    """Simulate a Scenario object (see :func:`simulate`); ``controller``: further keywords of
+def simulate_scenario(sc: Scenario, strategy: str | int | Strategy = "nominal", **controller: Any
+                      ) -> np.ndarray:
+    """Simulate a Scenario object (see :func:`simulate`); ``strategy`` as :func:`simulate` takes it
+    or a Strategy object; ``controller``: further keywords of
     :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
     h = sc.step
     n = int(round(sc.stop_time / h))

@@ -527,3 +527,32 @@ def max_velocity_curve(s: float, payload: float, q0=LIFT_Q0, p: RobotParams = DE
     if gap(sd_hi) >= 0:
         return sd_hi
     return brentq(gap, 0.0, sd_hi, xtol=1e-12)
+
+
+def _safe_curves(payload: float, q0, p: RobotParams, rtol: float = 1e-10, atol: float = 1e-12):
+    """(guard segment end s_hi [m], forward max-acceleration curve from rest, backward
+    min-acceleration curve from rest at s_hi, its start, the time it spends leaving rest)."""
+    pp = p.with_payload(payload)
+    q0 = tuple(float(v) for v in q0)
+    s_end = guard_segment_end(q0, p)
+    sol = _forward_curve(s_end, q0, pp, "viscous", rtol, atol, None)
+    sd_fwd_end = float(sol.y_events[0][0][1]) if sol.t_events[0].size else float(sol.y[1][-1])
+    solb, y0, h = _backward_curve(s_end, q0, pp, "viscous", 0.0, sd_fwd_end, rtol, atol)
+    return s_end, sol, solb, y0, h
+
+
+def stop_speed_at(payload: float, at: float = LIFT_DISTANCE, q0=LIFT_Q0,
+                  p: RobotParams = DEFAULT) -> float:
+    """Largest path speed [m/s] at s = ``at`` [m] up the Lift from which the arm can still stop
+    inside the joint-limit guard's segment under the torque limits (the edge of the controllable
+    set: the min-acceleration curve integrated back from rest at the segment's end), the
+    condition :func:`safe_lift_time_optimal` meets where it passes ``at``."""
+    s_end, _, solb, y0, _ = _safe_curves(payload, q0, p)
+    if not 0.0 <= at <= s_end:
+        raise ValueError(f"at = {at} m is outside the guard's segment [0, {s_end:.6g}] m")
+    if at >= y0[0]:     # inside the first instant of the stop: constant deceleration
+        return float(y0[1]) * math.sqrt(max(s_end - at, 0.0) / (s_end - y0[0]))
+    t_hi = float(solb.t[-1])
+    t = brentq(lambda tt: solb.sol(tt)[0] - at, 0.0, t_hi, xtol=1e-15, rtol=1e-15)
+    return float(solb.sol(t)[1])
+
