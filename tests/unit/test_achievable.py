@@ -37,9 +37,9 @@ def test_a_played_profile_reproduces_the_run_it_was_taken_from():
 
 def test_the_braking_plan_from_the_cap_passes_0_3_m_no_faster_than_asked():
     for s, sd in ((0.20, 4.0), (0.25, 4.2), (0.29, 3.95)):
-        a = ac.brake_cap(s, sd, 3.9, 30.0, 3000.0, 150.0)
+        a = ac.brake_cap(s, sd, (LIFT_DISTANCE, 3.9), 30.0, 3000.0, 150.0)
         sd1 = sd + a * STEP
-        plan, v = ac.braking_plan(s + sd1 * STEP, sd1, a - 3000.0 * STEP, 30.0, 3000.0)
+        plan, v = ac.braking_plan(s + sd1 * STEP, sd1, a - 3000.0 * STEP, 30.0, 3000.0, LIFT_DISTANCE)
         assert v <= 3.9 + 1e-9
 
 
@@ -61,3 +61,14 @@ def test_the_stopping_speed_is_where_the_safe_optimum_passes_0_3_m_when_it_brake
     v = to.stop_speed_at(40.0, LIFT_DISTANCE)
     assert v == pytest.approx(to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400)[0], rel=2e-3)
     assert to.stop_speed_at(130.0, LIFT_DISTANCE) > to.safe_motion_at(130.0, LIFT_DISTANCE, grid=400)[0]
+
+
+@pytest.mark.long
+@pytest.mark.parametrize("payload", [40.0, 60.0])
+def test_with_the_payload_known_the_interpolated_lift_meets_1_05x_of_the_safe_bound(payload):
+    # the oracle's motion is feasible (no saturation, on its path, able to stop at 0.3 m as the
+    # bound asks) and no faster than the lower bound; about 20-30 s each
+    row = ac.achievable(payload, 1, refine=0)
+    assert row["feasible"]
+    assert row["lower"] <= row["best"].t_lift <= row["best"].t_lift_sampled
+    assert row["best"].t_lift_sampled <= 1.05 * row["safe"]

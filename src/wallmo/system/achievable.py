@@ -326,19 +326,19 @@ def _rows_ok(d: np.ndarray, rows: int) -> bool:
                 <= PATH_ERROR_MAX)
 
 
-def braking_plan(s: float, sd: float, a: float, decel: float, jerk: float, h: float = STEP,
-                 n_max: int = 2000) -> tuple[list[float], float]:
+def braking_plan(s: float, sd: float, a: float, decel: float, jerk: float, s_target: float,
+                 h: float = STEP, n_max: int = 2000) -> tuple[list[float], float]:
     """The path acceleration of the calls from (s [m], sd [m/s]) that start at ``a`` and then
     fall by ``jerk`` * h per call [m/s^3 * s] to ``-decel`` [m/s^2], integrated as
-    :class:`PlayedProfile` does, until the reference passes LIFT_DISTANCE or stops: (the
-    accelerations, the speed [m/s] where it passes LIFT_DISTANCE, 0 if it stops before)."""
+    :class:`PlayedProfile` does, until the reference passes ``s_target`` [m] or stops: (the
+    accelerations, the speed [m/s] where it passes ``s_target``, 0 if it stops before)."""
     out = []
     for _ in range(n_max):
         sd_new = max(sd + a * h, 0.0)
         s_new = s + sd_new * h
         out.append(a)
-        if s_new >= LIFT_DISTANCE:
-            f = (LIFT_DISTANCE - s) / max(s_new - s, 1e-15)
+        if s_new >= s_target:
+            f = (s_target - s) / max(s_new - s, 1e-15)
             return out, sd + f * (sd_new - sd)
         if sd_new == 0.0:
             return out, 0.0
@@ -347,18 +347,19 @@ def braking_plan(s: float, sd: float, a: float, decel: float, jerk: float, h: fl
     return out, sd
 
 
-def brake_cap(s: float, sd: float, v_end: float, decel: float, jerk: float, a_max: float,
-              h: float = STEP) -> float:
+def brake_cap(s: float, sd: float, target: tuple[float, float], decel: float, jerk: float,
+              a_max: float, h: float = STEP) -> float:
     """Largest path acceleration [m/s^2], at most ``a_max``, of one call from (s [m], sd [m/s])
-    from which :func:`braking_plan` still passes LIFT_DISTANCE at no more than ``v_end`` [m/s]."""
-    if s >= LIFT_DISTANCE or braking_plan(s, sd, a_max, decel, jerk, h)[1] <= v_end:
+    from which :func:`braking_plan` still passes target[0] [m] at no more than target[1] [m/s]."""
+    s_target, v_target = target
+    if s >= s_target or braking_plan(s, sd, a_max, decel, jerk, s_target, h)[1] <= v_target:
         return a_max
     lo, hi = -decel - jerk * h, a_max
-    if braking_plan(s, sd, lo, decel, jerk, h)[1] > v_end:
+    if braking_plan(s, sd, lo, decel, jerk, s_target, h)[1] > v_target:
         return lo
     for _ in range(40):
         mid = 0.5 * (lo + hi)
-        if braking_plan(s, sd, mid, decel, jerk, h)[1] <= v_end:
+        if braking_plan(s, sd, mid, decel, jerk, s_target, h)[1] <= v_target:
             lo = mid
         else:
             hi = mid
@@ -366,18 +367,24 @@ def brake_cap(s: float, sd: float, v_end: float, decel: float, jerk: float, a_ma
 
 
 def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float,
-                   lookahead: int = 15, a_max: float = 150.0, iters: int = 10,
-                   horizon: float = 1.4) -> np.ndarray:
+                   stop: bool = False, lookahead: int = 15, a_max: float = 150.0,
+                   iters: int = 10, horizon: float = 1.4) -> np.ndarray:
     """A path acceleration per call [m/s^2] chosen greedily with the true closed loop as its
     model: at each call the largest value (bisected to ``iters`` halvings between the cap and
     0, or the brake) that keeps every drive unsaturated and the panel on its path
     (:func:`_rows_ok`) over ``lookahead`` further calls, which hold it, or follow the braking
-    plan from it where :func:`brake_cap` binds (``decel`` [m/s^2], ``jerk`` [m/s^3]), towards
-    the stopping speed at 0.3 m less two steps of ``decel`` (the panel lags the reference).
-    Ends once the reference has passed 0.3 m and ``lookahead`` calls more. Each trial is one
-    run from t = 0."""
-    v_end = to.stop_speed_at(payload, LIFT_DISTANCE) - 2.0 * STEP * decel
+    plan from it where :func:`brake_cap` binds (``decel`` [m/s^2], ``jerk`` [m/s^3]). The
+    braking target is the stopping speed at 0.3 m less two steps of ``decel`` (the panel lags
+    the reference), or with ``stop`` rest at the guard's segment end, the whole stop then
+    played through the loop. Ends ``lookahead`` calls after the reference has passed 0.3 m
+    (with ``stop``: after it has come to rest). Each trial is one run from t = 0."""
+    if stop:
+        target = (to.guard_segment_end(), 0.0)
+    else:
+        target = (LIFT_DISTANCE, to.stop_speed_at(payload, LIFT_DISTANCE) - 2.0 * STEP * decel)
     n_max = int(math.ceil(horizon * to.safe_lift_time_optimal(payload, method="integration") / STEP))
+    if stop:
+        n_max *= 2
     sdd: list[float] = []
     s = sd = 0.0
     past = 0
@@ -387,7 +394,8 @@ def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float
         rows = j + lookahead + 4
         if braking:
             sd1 = max(sd + a * STEP, 0.0)
-            rest = braking_plan(s + sd1 * STEP, sd1, max(a - jerk * STEP, -decel), decel, jerk)[0]
+            rest = braking_plan(s + sd1 * STEP, sd1, max(a - jerk * STEP, -decel), decel, jerk,
+                                target[0])[0]
             future = [a] + (rest + [-decel] * lookahead)[:lookahead]
         else:
             future = [a] * (lookahead + 1)
@@ -397,7 +405,7 @@ def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float
 
     while len(sdd) < n_max and past < lookahead:
         j = len(sdd)
-        hi = brake_cap(s, sd, v_end, decel, jerk, a_max)
+        hi = brake_cap(s, sd, target, decel, jerk, a_max)
         braking = hi < a_max
         ok, d = trial(hi, braking)
         a = hi
@@ -417,7 +425,7 @@ def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float
                     hi = mid
         sdd.append(a)
         s, sd = float(d["s"][j + 2]), float(d["s_dot"][j + 2])
-        if s >= LIFT_DISTANCE:
+        if s >= LIFT_DISTANCE and (not stop or sd <= 0.0):
             past += 1
     return np.asarray(sdd)
 
@@ -427,14 +435,15 @@ def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float
 BRAKE_SHARE_OF_SAFE, BRAKE_RAMP = 0.6, 0.02
 
 
-def achievable(payload: float, setpoint_mode: int, refine: int = 20, log: Any = None
-               ) -> dict[str, Any]:
+def achievable(payload: float, setpoint_mode: int, refine: int = 20, stop: bool = False,
+               log: Any = None) -> dict[str, Any]:
     """The table row of one payload [kg] and setpoint mode: the bounds, robust's run, the
-    oracle's profile and its refinement by :func:`optimize` (``refine`` trials), times [s]."""
+    oracle's profile (``stop``: see :func:`oracle_profile`) and its refinement by
+    :func:`optimize` (``refine`` trials), times [s]."""
     b = lower_bound(payload, setpoint_mode)
     a_safe = to.safe_motion_at(payload, LIFT_DISTANCE)[1]
     decel = BRAKE_SHARE_OF_SAFE * a_safe
-    prof = oracle_profile(payload, setpoint_mode, decel, (a_safe + decel) / BRAKE_RAMP)
+    prof = oracle_profile(payload, setpoint_mode, decel, (a_safe + decel) / BRAKE_RAMP, stop=stop)
     robust = simulation.simulate_scenario(
         lift_case(payload, setpoint_mode, math.ceil(1.3 * b["safe"] / STEP) * STEP), "robust")
     out = optimize(prof, payload, setpoint_mode, maxiter=refine, log=log) if refine else None
