@@ -61,6 +61,9 @@ def test_the_stopping_speed_is_where_the_safe_optimum_passes_0_3_m_when_it_brake
     v = to.stop_speed_at(40.0, LIFT_DISTANCE)
     assert v == pytest.approx(to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400)[0], rel=2e-3)
     assert to.stop_speed_at(130.0, LIFT_DISTANCE) > to.safe_motion_at(130.0, LIFT_DISTANCE, grid=400)[0]
+    # the stop's largest deceleration from the integration, as toppra's profile has it
+    assert to.safe_brake_max(40.0) == pytest.approx(to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400)[1],
+                                                    rel=1e-2)
 
 
 @pytest.mark.long

@@ -11,17 +11,20 @@ torques may jump, motion from t = 0, able to stop inside the joint-limit guard's
   strategy asks for a path acceleration from its very first call, and the first step over which
   any drive effort leaves its holding value is where the plant acts. No co-simulated Lift, by any
   planner, can be faster: before that time the plant holds still, after it the torque limits rule.
-* :func:`optimize`: the best Lift time found with the payload KNOWN, for the path-speed input of the
-  closed loop (the same Controller operational-space law, exchange-delay compensation and Plant
-  with its velocity-PID drives as the core simulation; the strategy is :class:`PlayedProfile`,
-  which plays a path acceleration given per step). The path acceleration is piecewise linear on
-  time knots; SLSQP minimizes the panel's time to y0 + 0.3 m (interpolated between samples, so
-  that it is smooth) subject to: every sampled drive effort within (1 - EFFORT_MARGIN) of its
-  limit (so no saturation flag), the path error (analysis.path_error) within PATH_ERROR_MAX, and
-  at s = 0.3 m a reference speed, and at its crossing a panel speed, from which the arm can still
-  stop inside the guard's segment at the true payload (:func:`wallmo.system.time_optimal.stop_speed_at`).
-  Gradients by forward differences, one closed-loop run per knot. What it returns is a feasible
-  motion that was found: an upper bound of the best planner's time (a local optimum).
+* :func:`achievable`: the best Lift time found with the payload KNOWN, for the path-speed input
+  of the closed loop (the same Controller operational-space law, exchange-delay compensation and
+  Plant with its velocity-PID drives as the core simulation; the strategy is
+  :class:`PlayedProfile`, which plays a path acceleration given per step), subject to: no
+  saturation flag and every sampled drive effort within (1 - EFFORT_MARGIN) of its limit, the
+  path error (analysis.path_error) within PATH_ERROR_MAX, and at s = 0.3 m a reference speed, and
+  at its crossing a panel speed, from which the arm can still stop inside the guard's segment at
+  the true payload (:func:`wallmo.system.time_optimal.stop_speed_at`). The motion comes from
+  :func:`oracle_profile`, a greedy planner whose model is the closed loop itself (each trial one
+  run), and :func:`optimize` refines it on time knots (a trust-region sequential linear program
+  on forward differences). What it returns is a feasible motion that was found: an upper bound
+  of the best planner's time (a local one).
+
+docs/mechanisms.md ("How fast any path-speed planner can make the Lift") has the table.
 
 Units: s [m], sd [m/s], sdd [m/s^2], t [s].
 """
@@ -41,20 +44,24 @@ from ..primitives import Pose, Primitive
 from ..scenarios import LIFT_DISTANCE, STEP, Scenario
 from ..state import Field
 from ..strategies.base import Inputs, PathStep, Strategy
-from ..study_cases import BOUND_SPEED, StudyCase
+from ..study_cases import BOUND_SPEED, LIFT_WINDOW, StudyCase
 from . import time_optimal as to
+from .study import PATH_ERROR_STRETCH_MM
 
 #: Share of each effort limit an optimized motion keeps clear of at every sample, so that no
 #: saturation flag is set (the flag is the clip at the sample).
 EFFORT_MARGIN = 1e-4
-#: Largest path error of an optimized motion [m] (the study's goal).
-PATH_ERROR_MAX = 0.5e-3
+#: Largest path error of an optimized motion [m]: the study's stretch goal.
+PATH_ERROR_MAX = PATH_ERROR_STRETCH_MM * 1e-3
 #: Knot spacing of the path acceleration [s]: finer over the start, where the drives' modes are
 #: excited, coarser over the cruise and the brake; and the end of the fine part [s].
 KNOT_START, KNOT_CRUISE, START_SPAN = 2e-3, 4e-3, 24e-3
 #: The trust-region steps' linear programs keep every constraint at least LP_FLOOR times
 #: min(its value, LP_BUFFER) (in the constraints' own units, e.g. 1 - effort share squared).
 LP_FLOOR, LP_BUFFER = 0.5, 1e-2
+#: The oracle's braking in :func:`achievable`: deceleration as a share of the safe optimum's
+#: largest, and the time [s] its path acceleration takes from that largest value to the deceleration.
+BRAKE_SHARE_OF_SAFE, BRAKE_RAMP = 0.6, 0.02
 #: Path acceleration of the latency probe [m/s^2]: any step the drives can give.
 PROBE_SDD = 20.0
 #: Relative effort change [of the limit] that shows the plant acting.
@@ -430,10 +437,6 @@ def oracle_profile(payload: float, setpoint_mode: int, decel: float, jerk: float
     return np.asarray(sdd)
 
 
-#: The oracle's braking: deceleration as a share of the safe optimum's largest, and the time
-#: [s] its path acceleration takes from that largest value to the deceleration.
-BRAKE_SHARE_OF_SAFE, BRAKE_RAMP = 0.6, 0.02
-
 
 def achievable(payload: float, setpoint_mode: int, refine: int = 20, stop: bool = False,
                log: Any = None) -> dict[str, Any]:
@@ -441,11 +444,11 @@ def achievable(payload: float, setpoint_mode: int, refine: int = 20, stop: bool 
     oracle's profile (``stop``: see :func:`oracle_profile`) and its refinement by
     :func:`optimize` (``refine`` trials), times [s]."""
     b = lower_bound(payload, setpoint_mode)
-    a_safe = to.safe_motion_at(payload, LIFT_DISTANCE)[1]
+    a_safe = to.safe_brake_max(payload)
     decel = BRAKE_SHARE_OF_SAFE * a_safe
     prof = oracle_profile(payload, setpoint_mode, decel, (a_safe + decel) / BRAKE_RAMP, stop=stop)
     robust = simulation.simulate_scenario(
-        lift_case(payload, setpoint_mode, math.ceil(1.3 * b["safe"] / STEP) * STEP), "robust")
+        lift_case(payload, setpoint_mode, math.ceil(LIFT_WINDOW * b["safe"] / STEP) * STEP), "robust")
     out = optimize(prof, payload, setpoint_mode, maxiter=refine, log=log) if refine else None
     oracle_run = run_profile(prof, payload, setpoint_mode, (len(prof) + 2) * STEP)[0]
     best = out["best"] if out else oracle_run

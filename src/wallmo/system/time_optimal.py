@@ -556,3 +556,14 @@ def stop_speed_at(payload: float, at: float = LIFT_DISTANCE, q0=LIFT_Q0,
     t = brentq(lambda tt: solb.sol(tt)[0] - at, 0.0, t_hi, xtol=1e-15, rtol=1e-15)
     return float(solb.sol(t)[1])
 
+
+
+def safe_brake_max(payload: float, q0=LIFT_Q0, p: RobotParams = DEFAULT, n: int = 400) -> float:
+    """Largest deceleration [m/s^2] of the safe optimal motion's stop (the min-acceleration curve
+    back from rest at the guard's segment end, sampled at n points); integration, no toppra."""
+    _, _, solb, _, _ = _safe_curves(payload, q0, p)
+    pp = p.with_payload(payload)
+    q0 = tuple(float(v) for v in q0)
+    s, sd = solb.sol(np.linspace(0.0, float(solb.t[-1]), n))
+    return float(max(-_accel_bounds(float(a), float(v), q0, pp, "viscous")[0] for a, v in zip(s, sd)
+                     if a >= 0.0))
