@@ -32,8 +32,18 @@ saturation:
 * jerk: once the bounds are known, sdd moves at most KAPPA * (hi - lo) per step, and it
   eases off in time to meet the joystick's speed without passing it.
 
-Nothing here knows a mass or an inertia: it uses the efforts and saturation
-flags the plant measures, and what it learns from them.  When no bound is
+Where the arm model is given (``model`` of :meth:`RobustPathSpeed.step`:
+each joint's effort as a_i sdd + b_i at both ends of the payload interval
+the controller has identified, from the rigid-body model along the path),
+the planner also knows each drive's bound before the efforts show it
+(:func:`model_interval`): a joint not yet identified is bounded by it, the
+first step may take ``jump`` of it at once (no seed, growth or jerk limit), and
+an identified joint's bound never goes past the model's by more than
+``model_slack`` of the limit (a model identified from efforts that lag a fast
+change of sdd can be too loose).  The identified models still bound what
+the arm model does not know (friction, the drives' dynamics, tracking errors).
+Nothing here knows a mass or an inertia beyond what ``model`` gives: it uses
+the efforts and saturation flags the plant measures, and what it learns from them.  When no bound is
 active the joystick sets the path speed exactly, as in the nominal strategy.
 
 Path units: s in m (Move, Lift) or rad (Slide); sdd in m/s^2 or rad/s^2.
@@ -65,6 +75,8 @@ class RobustTuning:
     q_b: float = 0.01           #: random walk of b_i per step, relative to tau_max
     r: float = 0.003            #: effort measurement noise, relative to tau_max
     k_normal: float = 25.0      #: gain on the pose error across the path after a saturation [1/s]
+    jump: float = 0.8           #: share of the arm model's bound the first step may take at once
+    model_slack: float = 0.0    #: how far an identified bound may pass the model's (fraction of tau_max)
     dwell: float = 0.02         #: time [s] a new limiting joint must persist before ``lead`` shows it
     tie: float = 0.05           #: ``lead`` keeps its joint while that joint's bound is this close (relative)
 
@@ -118,6 +130,41 @@ class EffortModel(Stateful):
         return math.sqrt(max(self.p[0], 0.0))
 
 
+#: An arm model's prediction of one joint's effort, a sdd + b, at each end of the payload interval:
+#: ((a, b), ...) [effort per path unit / s^2, effort].
+EffortPrediction = Sequence[tuple[float, float]]
+
+
+def model_interval(pred: EffortPrediction, limit: float, a_min: float,
+                   outer: bool = False) -> tuple[float, float]:
+    """(lo, hi): the sdd that keeps a sdd + b within +-limit for every (a, b) of ``pred``, or
+    with ``outer`` for some of them (the hull of their intervals); a pair with |a| < a_min
+    bounds nothing (efforts in the units of ``limit``).
+
+    With a and b affine in the payload each end of a payload's interval is monotone in the
+    payload, so the intersection over the payload interval's two ends holds at every payload
+    in it, and the hull contains the interval of every payload in it.
+    """
+    lo, hi = -math.inf, math.inf
+    first = True
+    for a, b in pred:
+        if abs(a) < a_min:
+            if outer:
+                return -math.inf, math.inf
+            continue
+        l, u = (-limit - b) / a, (limit - b) / a
+        if a < 0:
+            l, u = u, l
+        if outer and not first:
+            lo, hi = min(lo, l), max(hi, u)
+        elif outer:
+            lo, hi = l, u
+        else:
+            lo, hi = max(lo, l), min(hi, u)
+        first = False
+    return lo, hi
+
+
 class JointEffortConstraint(Stateful):
     """|tau_i| <= rho tau_max_i on one joint, as an interval of the next sdd."""
 
@@ -132,6 +179,7 @@ class JointEffortConstraint(Stateful):
         self._ident_tau = tuning.ident_eps * self.tau_max
         self._a_min_tau = tuning.a_min * self.tau_max
         self._rho_tau = tuning.rho * self.tau_max
+        self._slack_tau = tuning.model_slack * self.tau_max
         self.reset()
 
     def reset(self) -> None:
@@ -153,8 +201,20 @@ class JointEffortConstraint(Stateful):
         m = self.model
         return m.n >= 3 and abs(m.a) * (self.x_max - self.x_min) >= self._ident_tau
 
-    def interval(self, x: float, tau: float, sat: bool) -> tuple[float, float]:
-        """(lo, hi) of the next sdd; x is the sdd whose effort tau is."""
+    def interval(self, x: float, tau: float, sat: bool,
+                 pred: EffortPrediction | None = None) -> tuple[float, float]:
+        """(lo, hi) of the next sdd; x is the sdd whose effort tau is; ``pred`` the arm model's
+        prediction of this joint's effort, if known (see the module docstring)."""
+        lo, hi = self._interval(x, tau, sat)
+        if pred is None or sat:
+            return lo, hi
+        if not self.identified():
+            return model_interval(pred, self._rho_tau, self._a_min_tau)
+        ml, mu = model_interval(pred, self._rho_tau + self._slack_tau, self._a_min_tau, outer=True)
+        return max(lo, ml), min(hi, mu)
+
+    def _interval(self, x: float, tau: float, sat: bool) -> tuple[float, float]:
+        """(lo, hi) of the next sdd from the identified model alone."""
         t, m = self.t, self.model
         a = m.a
         if sat:
@@ -217,12 +277,20 @@ class RobustPathSpeed(Stateful):
         self.recovering = False
         self.free = True
 
+    def wants_model(self) -> bool:
+        """Whether :meth:`step` would use an arm model's ``model`` (so a caller may skip it)."""
+        t = self.t
+        return (t.jump > 0.0 or math.isfinite(t.model_slack)
+                or not all(j.identified() for j in self.joints))
+
     def step(self, sd_joy: float, sd: float, tau: Sequence[float], sat: Sequence[bool],
-             h: float) -> float:
+             h: float, model: Sequence[EffortPrediction] | None = None) -> float:
         """The sdd for the next step [path unit / s^2].
 
         sd_joy: the joystick's path speed, sd: the path speed commanded last
-        step, tau and sat: the drives' measured efforts and saturation flags.
+        step, tau and sat: the drives' measured efforts and saturation flags,
+        model: the arm model's prediction of each joint's effort at sd (see the
+        module docstring), or None where it is not known.
         """
         t = self.t
         x = self.sdd[self.delay]     # the sdd whose efforts are measured now
@@ -232,9 +300,9 @@ class RobustPathSpeed(Stateful):
         i = 0
         for j in self.joints:
             ti, si = tau[i], bool(sat[i])
-            i += 1
             j.observe(x, ti, si)
-            l, u = j.interval(x, ti, si)
+            l, u = j.interval(x, ti, si, None if model is None else model[i])
+            i += 1
             bounds.append((l, u))
             if l > lo:
                 lo, who_lo = l, i
@@ -243,6 +311,7 @@ class RobustPathSpeed(Stateful):
             saturated = saturated or si
         if saturated:
             self.recovering = True
+        start = model is not None and t.jump > 0.0 and not any(j.identified() for j in self.joints)
         want = (sd_joy - sd) / h
         sdd, limit = want, 0
         if lo <= hi:
@@ -272,6 +341,12 @@ class RobustPathSpeed(Stateful):
             sdd = min(max(sdd, lo), hi)
         cap = max(t.seed, t.growth * abs(prev))
         sdd = min(max(sdd, -cap), cap)
+        if start and not saturated and lo <= 0.0 <= hi:
+            # the arm model knows the bound before any effort shows it: step to JUMP of it at
+            # once (never past the joystick's speed)
+            first = t.jump * (hi if want > 0 else lo)
+            if math.isfinite(first) and abs(first) > abs(sdd):
+                sdd = min(first, want) if want > 0 else max(first, want)
         self.limit = limit
         self.sdd = (sdd,) + self.sdd[:-1]
         self.free = sdd == want

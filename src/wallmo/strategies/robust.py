@@ -10,7 +10,7 @@ never ends while the panel still moves along it.
 """
 from __future__ import annotations
 
-from ..limits import guard_path
+from ..limits import _guarded, guard_path
 from ..params import RobotParams
 from ..pathspeed import RobustPathSpeed
 from ..prediction import JACOBI_DELAY
@@ -39,6 +39,20 @@ class Robust(Strategy):
         self.planner.reset()
         self.top = 0.0
 
+    def _efforts(self, prim: Primitive, xe0: Pose, s: float, s_dot: float,
+                 u: Inputs) -> tuple | None:
+        """The arm model's effort of each joint at s and s_dot, a sdd + b, at both ends of the
+        identified payload interval (friction left out), or None where the path is unreachable.
+
+        Along q(s), r = dq/ds: tau = M r sdd + (M r' + V(q, r)) s_dot^2 + g, the terms the guard
+        brakes with (limits._brake_terms, one block of three drives per payload end).
+        """
+        terms = _guarded(prim, xe0, self.p, u.payloads).terms(s)[1]
+        if terms is None:
+            return None
+        sd2 = s_dot * s_dot
+        return tuple(tuple((mr, a_v * sd2 + g) for mr, a_v, g, _ in terms[i::3]) for i in range(3))
+
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
         q, p = u.q, self.p
@@ -52,7 +66,8 @@ class Robust(Strategy):
                             h=h, q=q, p=p, s_dot_stick=s_dot_stick, payloads=u.payloads,
                             rise=DEMAND_RISE)[2]
         planner = self.planner
-        sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h)
+        sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h,
+                           self._efforts(prim, xe0, s, s_dot, u) if planner.wants_model() else None)
         sd = sd_dem if planner.free else s_dot + sdd * h
         # Never faster than the stick has asked for: the planner's jerk limit lands on a steady
         # stick's speed, but a stick released while the path still accelerates would be passed.
