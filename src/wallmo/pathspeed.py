@@ -36,12 +36,14 @@ Where the arm model is given (``model`` of :meth:`RobustPathSpeed.step`:
 each joint's effort as a_i sdd + b_i at both ends of the payload interval
 the controller has identified, from the rigid-body model along the path),
 the planner also knows each drive's bound before the efforts show it
-(:func:`model_interval`): a joint not yet identified is bounded by it, the
-first step may take ``jump`` of it at once (no seed, growth or jerk limit), and
-an identified joint's bound never goes past the model's by more than
-``model_slack`` of the limit (a model identified from efforts that lag a fast
-change of sdd can be too loose).  The identified models still bound what
-the arm model does not know (friction, the drives' dynamics, tracking errors).
+(:func:`model_interval`): a joint not yet identified is bounded by it at
+every payload of the interval, and the first step may take ``jump`` of it at
+once (no seed, growth or jerk limit).  Once identified, a joint's a_i is kept
+within the model's range of a over the interval (efforts that lag or overshoot
+a fast change of sdd, the drives' modes, identify a wrong a_i) and its bound
+within the hull of the model's bounds, widened by ``model_slack`` of the limit.
+b_i stays identified, for what the arm model does not know (friction, the
+drives' dynamics, tracking errors).
 Nothing here knows a mass or an inertia beyond what ``model`` gives: it uses
 the efforts and saturation flags the plant measures, and what it learns from them.  When no bound is
 active the joystick sets the path speed exactly, as in the nominal strategy.
@@ -205,20 +207,26 @@ class JointEffortConstraint(Stateful):
                  pred: EffortPrediction | None = None) -> tuple[float, float]:
         """(lo, hi) of the next sdd; x is the sdd whose effort tau is; ``pred`` the arm model's
         prediction of this joint's effort, if known (see the module docstring)."""
-        lo, hi = self._interval(x, tau, sat)
+        a = self.model.a
         if pred is None or sat:
-            return lo, hi
+            return self._interval(x, tau, sat, a)
         if not self.identified():
             return model_interval(pred, self._rho_tau, self._a_min_tau)
+        # a is the path inertia M dq/ds, which the arm model knows within the payload interval:
+        # an effort that lags or overshoots a fast change of sdd (the drives' modes) makes the
+        # identified a too small or too large, so the model's range keeps it; b stays identified
+        # (friction, tracking errors)
+        a_lo, a_hi = min(p[0] for p in pred), max(p[0] for p in pred)
+        lo, hi = self._interval(x, tau, False, min(max(a, a_lo), a_hi))
         ml, mu = model_interval(pred, self._rho_tau + self._slack_tau, self._a_min_tau, outer=True)
         return max(lo, ml), min(hi, mu)
 
-    def _interval(self, x: float, tau: float, sat: bool) -> tuple[float, float]:
-        """(lo, hi) of the next sdd from the identified model alone."""
+    def _interval(self, x: float, tau: float, sat: bool, a: float) -> tuple[float, float]:
+        """(lo, hi) of the next sdd from the identified model, with path inertia a."""
         t, m = self.t, self.model
-        a = m.a
         if sat:
             sg = 1.0 if tau > 0 else -1.0
+            a = m.a
             trusted = (self.identified() and abs(a) > self._a_min_tau
                        and m.a_std() < t.confidence * abs(a) and sg * a * x > 0)
             if trusted:      # step back along the model's direction
