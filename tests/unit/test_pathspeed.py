@@ -9,7 +9,8 @@ import pytest
 from wallmo import simulation, study_cases
 from wallmo.analysis import summary
 from wallmo.params import DEFAULT
-from wallmo.pathspeed import DEFAULT_TUNING, EffortModel, JointEffortConstraint, RobustPathSpeed
+from wallmo.pathspeed import (DEFAULT_TUNING, EffortModel, JointEffortConstraint, RobustPathSpeed,
+                              model_interval)
 from wallmo.state import state_size
 
 H = 1e-3
@@ -98,6 +99,77 @@ def test_planner_grows_sdd_geometrically_from_rest():
     t = DEFAULT_TUNING
     assert got == pytest.approx([t.seed, t.seed * t.growth, t.seed * t.growth ** 2,
                                  t.seed * t.growth ** 3])
+
+
+#: An arm model's prediction of one joint's effort a sdd + b at the two ends of a payload interval
+#: (the heavier end needs more effort per sdd and more against gravity).
+PRED = ((40.0, 300.0), (44.0, 330.0))
+
+
+def test_model_interval_holds_at_every_end_and_its_hull_at_some():
+    rho_tm = DEFAULT_TUNING.rho * 1000.0
+    lo, hi = model_interval(PRED, rho_tm, 0.1)
+    assert all(-rho_tm - 1e-9 <= a * x + b <= rho_tm + 1e-9 for a, b in PRED for x in (lo, hi))
+    assert hi == pytest.approx((rho_tm - 330.0) / 44.0) and lo == pytest.approx((-rho_tm - 330.0) / 44.0)
+    lo, hi = model_interval(PRED, rho_tm, 0.1, outer=True)
+    assert hi == pytest.approx((rho_tm - 300.0) / 40.0) and lo == pytest.approx((-rho_tm - 300.0) / 40.0)
+    # a negative path inertia swaps the ends; an end below a_min bounds nothing
+    assert model_interval(((-40.0, 300.0),), rho_tm, 0.1) == pytest.approx(
+        ((300.0 - rho_tm) / 40.0, (300.0 + rho_tm) / 40.0))
+    assert model_interval(((0.01, 300.0),), rho_tm, 0.1) == (-math.inf, math.inf)
+    assert model_interval(((0.01, 300.0), (40.0, 300.0)), rho_tm, 0.1, outer=True) == (-math.inf, math.inf)
+
+
+def test_unidentified_joint_is_bounded_by_the_arm_model():
+    """Before the efforts have identified a joint, the arm model's bound at both ends of the
+    payload interval holds (without a model such a joint does not bound)."""
+    c = JointEffortConstraint(1000.0)
+    assert c.interval(0.0, 300.0, False, PRED) == model_interval(PRED, DEFAULT_TUNING.rho * 1000.0,
+                                                                 DEFAULT_TUNING.a_min * 1000.0)
+
+
+def test_identified_path_inertia_stays_within_the_model_range():
+    """Efforts that lag a jump of sdd identify a too small a (a drive's bound twice too loose); ones
+    that overshoot it, too large: a is kept within the model's range over the payload interval,
+    and the bound within the hull of the model's bounds."""
+    rho_tm = DEFAULT_TUNING.rho * 1000.0
+    for a_true, a_used in ((20.0, 40.0), (80.0, 44.0)):
+        c = _identified(a=a_true, b=300.0)
+        x = 10.0
+        tau = a_true * x + 300.0
+        lo, hi = c.interval(x, tau, False, PRED)
+        b = tau - a_used * x
+        out_lo, out_hi = model_interval(PRED, rho_tm, DEFAULT_TUNING.a_min * 1000.0, outer=True)
+        assert hi == pytest.approx(min((rho_tm - b) / a_used, out_hi))
+        assert lo == pytest.approx(max((-rho_tm - b) / a_used, out_lo))
+        assert c.interval(x, tau, False) != (lo, hi)       # the identified model alone differs
+
+
+def test_planner_first_step_jumps_to_a_share_of_the_model_bound():
+    """With the arm model the first step is ``jump`` of its bound, not the blind seed; then the
+    jerk limit paces sdd towards the bound (no growth cap) until the efforts identify a joint."""
+    t = DEFAULT_TUNING
+    p = RobustPathSpeed(DEFAULT.tau_max)
+    model = (PRED, ((0.0, 0.0),), ((0.0, 0.0),))
+    hi = model_interval(PRED, t.rho * DEFAULT.tau_max[0], t.a_min * DEFAULT.tau_max[0])[1]
+    first = p.step(10.0, 0.0, (300.0, 0.0, 0.0), (False,) * 3, H, model)
+    assert first == pytest.approx(t.jump * hi) and first > 10 * t.seed
+    second = p.step(10.0, first * H, (300.0, 0.0, 0.0), (False,) * 3, H, model)
+    assert first < second <= hi
+    # the joystick's speed is never passed for the jump: a small demand is followed exactly
+    q = RobustPathSpeed(DEFAULT.tau_max)
+    assert q.step(0.1 * H, 0.0, (300.0, 0.0, 0.0), (False,) * 3, H, model) == pytest.approx(0.1)
+    assert q.free
+
+
+def test_robust_lift_starts_at_the_model_bound():
+    """The interpolated 40 kg Lift at 4.32 m/s: the reference passes 0.01 m at 27 ms, where the
+    planner that learnt the bound from the efforts alone took 32 ms, on the path."""
+    case = study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, 40.0)
+    r = simulation.simulate_scenario(case.scenario(0.04, setpoint_mode=1), "robust")
+    t = float(r["time"][int(np.argmax(r["s"] >= 0.01))])
+    assert t <= 0.0275
+    assert summary(r)["max_path_error_mm"] <= 0.05
 
 
 def test_planner_state_round_trip():
