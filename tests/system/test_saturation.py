@@ -99,8 +99,8 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
 #: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
-#: 0.3 m (_GUARD); everywhere the acceleration phase loses
-#: time (_HELD_RAMP, _START).
+#: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP); interpolated at 40 kg
+#: the start, the cruise and the brake together (_START).
 _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload interval identified at "
           "rest (40.6 m/s^2 along this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and "
           "caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
@@ -109,24 +109,24 @@ _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload in
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
               "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
-              "limit, while the bound holds the limit effort all the time: robust accelerates at 0.84-0.90 "
-              "of what the limits allow at its own (s, s_dot), 13-25 ms of the 23-29 ms lost; joint 1 still "
-              "reaches its limit in 20-55 samples, each followed by the back-off of 0.1 of sdd that keeps "
+              "limit, while the bound holds the limit effort all the time: the cruise loses "
+              "12-25 ms of the 19-27 ms lost (40-130 kg, behind the safe optimum from 15 ms to the first "
+              "brake); joint 1 reaches its limit in the cruise, each followed by the back-off of 0.1 of sdd that keeps "
               "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
               "docs/mechanisms.md)")
-_START = ("the start of a short motion: the planner's jerk limit ramps the path acceleration to joint 1's "
-          "bound over about ten 1 ms steps, 6.5 ms (40 kg) and 5.8 ms (60 kg) of the 12.0 and 11.5 ms lost "
-          "against the 6.6 and 8.5 ms the goal allows; a faster first ramp rings the drives' 44-50 Hz "
-          "mode into saturation, gains at most 1 ms and leaves the path by 0.9-1.7 mm in the grid's "
-          "Slides (docs/mechanisms.md)")
+_START = ("the loop as a whole: with the first step at 0.8 of the arm model's bound the start is 2.5 ms "
+          "behind the safe optimum at 15 ms (6.5 ms learnt from the efforts alone; the first step cannot "
+          "know the payload, 3.8 m/s^2 for the whole range, 23.7 from the second), the cruise at about "
+          "0.97 of the feasible acceleration adds 2.2 ms, the guard's brake 2.0 ms and the panel's exchange "
+          "delay and the 1 ms sample 1.3 ms: 8.0 ms lost against the 6.6 ms the goal allows "
+          "(docs/mechanisms.md)")
 LIFT_TIME_XFAIL = {
-    (HELD, 40.0): f"measured 1.174x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 60.0): f"measured 1.139x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 90.0): f"measured 1.104x: {_HELD_RAMP}",
-    (HELD, 110.0): f"measured 1.088x: {_HELD_RAMP}",
-    (HELD, 130.0): f"measured 1.082x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.091x: {_GUARD}; and {_START}",
-    (InterpolatedSetpoint.id, 60.0): f"measured 1.074x: {_GUARD}; and {_START}",
+    (HELD, 40.0): f"measured 1.144x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.115x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 90.0): f"measured 1.091x: {_HELD_RAMP}",
+    (HELD, 110.0): f"measured 1.081x: {_HELD_RAMP}",
+    (HELD, 130.0): f"measured 1.077x: {_HELD_RAMP}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.061x: {_GUARD}; and {_START}",
 }
 
 

@@ -143,17 +143,16 @@ def test_random_poses_robust_switches_at_most_5_per_s():
 
 
 UNSATURATED_LONG_REASON = (
-    "measured over the 2000 cases: 3 unsaturated cases above 0.1 mm, 2 of them robust (0.4519 mm, "
-    "case 687: Slide + held at 41.0 kg from q0 (1.2503, 1.0178, 0.3049), stick ramp 0.145 s: braking "
-    "within the interval identified at 41 kg the guard lets this Slide reach 2.2 rad/s, where the whole "
-    "range's budget held it below 0.77 (0.127 mm), and the pose leaves the path while joint 1 "
-    "accelerates at 0.99 of its limit; 0.1710 mm, case 1294: Lift - released at 57.8 kg) and 1 nominal "
-    "(0.1244 mm, case 1423: Lift - held at 85.7 kg)")
+    "measured over the 2000 cases: 1 unsaturated case above 0.1 mm, nominal's (0.1244 mm, case 1423: "
+    "Lift - held at 85.7 kg); robust's unsaturated cases are within 0.0877 mm (217 of 2000) since its "
+    "planner takes the arm model's bound at the identified payload interval (0.4519 mm in case 687, a "
+    "Slide + held at 41.0 kg, and 0.1710 mm in case 1294 before)")
 
 
 @pytest.mark.long
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
-    """Measured: 0.4585 mm worst (case 882, Slide - released at 112.8 kg), no end stop."""
+    """Measured: 0.4501 mm worst (case 33, Slide - held at 54.9 kg, which saturates joints 1 and 3
+    throughout; 0.300 mm before the arm model's bound), no end stop."""
     check_robust(2000)
 
 
