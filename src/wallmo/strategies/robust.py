@@ -45,7 +45,8 @@ class Robust(Strategy):
         identified payload interval (friction left out), or None where the path is unreachable.
 
         Along q(s), r = dq/ds: tau = M r sdd + (M r' + V(q, r)) s_dot^2 + g, the terms the guard
-        brakes with (limits._brake_terms, one block of three drives per payload end).
+        brakes with (limits._brake_terms, one block of three drives per payload end), taken from
+        the guard's primitive, which keeps them for the guard's own use at the same s.
         """
         terms = _guarded(prim, xe0, self.p, u.payloads).terms(s)[1]
         if terms is None:
