@@ -349,9 +349,10 @@ class RobustPathSpeed(Stateful):
             sdd = min(max(sdd, lo), hi)
         cap = max(t.seed, t.growth * abs(prev))
         sdd = min(max(sdd, -cap), cap)
-        if start and not saturated and lo <= 0.0 <= hi:
-            # the arm model knows the bound before any effort shows it: step to JUMP of it at
-            # once (never past the joystick's speed)
+        if start and not saturated and lo <= 0.0 <= hi and prev * want >= 0.0:
+            # the arm model knows the bound before any effort shows it: step to ``jump`` of it at
+            # once (never past the joystick's speed; not to reverse sdd, which would step the
+            # efforts by more than the bound)
             first = t.jump * (hi if want > 0 else lo)
             if math.isfinite(first) and abs(first) > abs(sdd):
                 sdd = min(first, want) if want > 0 else max(first, want)

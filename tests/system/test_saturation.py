@@ -126,7 +126,7 @@ LIFT_TIME_XFAIL = {
     (HELD, 90.0): f"measured 1.091x: {_HELD_RAMP}",
     (HELD, 110.0): f"measured 1.081x: {_HELD_RAMP}",
     (HELD, 130.0): f"measured 1.077x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.061x: {_GUARD}; and {_START}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.060x: {_GUARD}; and {_START}",
 }
 
 

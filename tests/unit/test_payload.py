@@ -108,8 +108,9 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
     """The robust strategy brakes for the segment's end within the identified interval's efforts,
     so a light panel handed a light interval gets further up the Lift; and its demand guard
     leaves room for a brake that builds up over DEMAND_RISE, so the last resort finds nothing to
-    clip (the efforts here are those of an arm at rest: the planner identifies no bound and
-    only its growth limit shapes the path)."""
+    clip (the efforts here are those of an arm at rest: the planner identifies no bound from
+    them, and the arm model's bound at the interval handed shapes the path, at the whole range
+    4.7 m/s^2 of its heavier end, so that Lift comes to rest after about 0.58 s)."""
     from wallmo.strategies.robust import Robust
 
     xe0 = forward(LIFT_Q0, DEFAULT)
@@ -120,7 +121,7 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
         law.reset()
         u = Inputs(3, 1.0, 1.0, LIFT_Q0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (False,) * 3, payloads)
         s, sd, out = 0.0, 0.0, []
-        for _ in range(400):
+        for _ in range(650):
             q = inverse(LIFT.pose(s, xe0), check_limits=False)
             step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u._replace(q=q))
             # the last resort at the interval's budget passes the planner's step unchanged
