@@ -374,6 +374,15 @@ def _guarded(prim, xe0, p: RobotParams, payloads) -> _GuardedPrimitive:
     return g
 
 
+def path_effort_terms(prim, xe0, s: float, p: RobotParams = DEFAULT,
+                      payloads: tuple[float, float] = PAYLOAD_RANGE) -> tuple | None:
+    """The path dynamics' terms at s, per end of ``payloads`` [kg] and drive:
+    (M r, M r' + V(q, r), g, effort limit) with r = dq/ds, so that a drive's effort along the
+    path is M r s_dd + (M r' + V) s_dot^2 + g (friction left out); None where the path is
+    unreachable.  The guard's own terms at s, kept for its use in the same period."""
+    return _guarded(prim, xe0, p, payloads).terms(s)[1]
+
+
 def stop_speed(a: float, room: float, h: float) -> float:
     """Largest speed from which steps of h, slowing by a h each, stop within ``room``.
 

@@ -10,7 +10,7 @@ never ends while the panel still moves along it.
 """
 from __future__ import annotations
 
-from ..limits import _guarded, guard_path
+from ..limits import guard_path, path_effort_terms
 from ..params import RobotParams
 from ..pathspeed import RobustPathSpeed
 from ..prediction import JACOBI_DELAY
@@ -45,10 +45,9 @@ class Robust(Strategy):
         identified payload interval (friction left out), or None where the path is unreachable.
 
         Along q(s), r = dq/ds: tau = M r sdd + (M r' + V(q, r)) s_dot^2 + g, the terms the guard
-        brakes with (limits._brake_terms, one block of three drives per payload end), taken from
-        the guard's primitive, which keeps them for the guard's own use at the same s.
+        brakes with (limits.path_effort_terms, one block of three drives per payload end).
         """
-        terms = _guarded(prim, xe0, self.p, u.payloads).terms(s)[1]
+        terms = path_effort_terms(prim, xe0, s, self.p, u.payloads)
         if terms is None:
             return None
         sd2 = s_dot * s_dot
