@@ -99,8 +99,8 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
 #: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
-#: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP); interpolated at 40 kg
-#: the start, the cruise and the brake together (_START).
+#: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP, the drives' physics);
+#: interpolated at 40 kg the start, the cruise and the brake together (_START, the planner's).
 _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload interval identified at "
           "rest (40.6 m/s^2 along this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and "
           "caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
@@ -113,13 +113,16 @@ _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives
               "12-25 ms of the 19-27 ms lost (40-130 kg, behind the safe optimum from 15 ms to the first "
               "brake); joint 1 reaches its limit in the cruise, each followed by the back-off of 0.1 of sdd that keeps "
               "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
-              "docs/mechanisms.md)")
+              "docs/mechanisms.md); with the payload known, an offline planner through the same loop "
+              "still takes 1.057-1.121x (wallmo.system.achievable, a local optimum)")
 _START = ("the loop as a whole: with the first step at 0.8 of the arm model's bound the start is 2.5 ms "
           "behind the safe optimum at 15 ms (6.5 ms learnt from the efforts alone; the first step cannot "
           "know the payload, 3.8 m/s^2 for the whole range, 23.7 from the second), the cruise at about "
           "0.97 of the feasible acceleration adds 2.2 ms, the guard's brake 2.0 ms and the panel's exchange "
           "delay and the 1 ms sample 1.3 ms: 8.0 ms lost against the 6.6 ms the goal allows "
-          "(docs/mechanisms.md)")
+          "(docs/mechanisms.md). Not the physics: an offline planner that knows the payload reaches "
+          "1.038x through the same loop (wallmo.system.achievable); the miss is what the online planner "
+          "does not know")
 LIFT_TIME_XFAIL = {
     (HELD, 40.0): f"measured 1.144x: {_GUARD}; and {_HELD_RAMP}",
     (HELD, 60.0): f"measured 1.115x: {_GUARD}; and {_HELD_RAMP}",

@@ -44,8 +44,9 @@ def test_the_braking_plan_from_the_cap_passes_0_3_m_no_faster_than_asked():
 
 
 def test_the_optimized_profile_is_feasible_and_not_slower_than_its_warm_start():
-    # a tiny problem: robust's own feasible run at 40 kg, corrected on four knots
-    base = ac.robust_profile(40.0, 1, 0.17)
+    # a tiny problem: robust's own run at 40 kg, corrected on four knots; scaled to 0.9, since
+    # robust itself lets joint 1 touch its limit in a few samples, which the optimizer refuses
+    base = 0.9 * ac.robust_profile(40.0, 1, 0.17)
     out = ac.optimize(base, 40.0, 1, maxiter=3, knots=(0.05, 0.05, 0.0))
     v_stop = to.stop_speed_at(40.0, LIFT_DISTANCE)
     rerun, _ = ac.run_profile(out["sdd"], 40.0, 1, (len(base) + 2) * STEP)
