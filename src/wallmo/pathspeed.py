@@ -147,8 +147,7 @@ def model_interval(pred: EffortPrediction, limit: float, a_min: float,
     payload, so the intersection over the payload interval's two ends holds at every payload
     in it, and the hull contains the interval of every payload in it.
     """
-    lo, hi = -math.inf, math.inf
-    first = True
+    lo, hi = (math.inf, -math.inf) if outer else (-math.inf, math.inf)
     for a, b in pred:
         if abs(a) < a_min:
             if outer:
@@ -157,13 +156,7 @@ def model_interval(pred: EffortPrediction, limit: float, a_min: float,
         l, u = (-limit - b) / a, (limit - b) / a
         if a < 0:
             l, u = u, l
-        if outer and not first:
-            lo, hi = min(lo, l), max(hi, u)
-        elif outer:
-            lo, hi = l, u
-        else:
-            lo, hi = max(lo, l), min(hi, u)
-        first = False
+        lo, hi = (min(lo, l), max(hi, u)) if outer else (max(lo, l), min(hi, u))
     return lo, hi
 
 
@@ -284,12 +277,6 @@ class RobustPathSpeed(Stateful):
         self._candidate, self._held = 0, 0.0
         self.recovering = False
         self.free = True
-
-    def wants_model(self) -> bool:
-        """Whether :meth:`step` would use an arm model's ``model`` (so a caller may skip it)."""
-        t = self.t
-        return (t.jump > 0.0 or math.isfinite(t.model_slack)
-                or not all(j.identified() for j in self.joints))
 
     def step(self, sd_joy: float, sd: float, tau: Sequence[float], sat: Sequence[bool],
              h: float, model: Sequence[EffortPrediction] | None = None) -> float:

@@ -66,8 +66,7 @@ class Robust(Strategy):
                             h=h, q=q, p=p, s_dot_stick=s_dot_stick, payloads=u.payloads,
                             rise=DEMAND_RISE)[2]
         planner = self.planner
-        sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h,
-                           self._efforts(prim, xe0, s, s_dot, u) if planner.wants_model() else None)
+        sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h, self._efforts(prim, xe0, s, s_dot, u))
         sd = sd_dem if planner.free else s_dot + sdd * h
         # Never faster than the stick has asked for: the planner's jerk limit lands on a steady
         # stick's speed, but a stick released while the path still accelerates would be passed.
