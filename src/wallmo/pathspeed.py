@@ -64,7 +64,7 @@ from .state import Field, Stateful
 class RobustTuning:
     """Tuning of the robust strategy (dimensionless unless noted).  One set for every payload."""
 
-    rho: float = 0.985          #: fraction of each effort limit the planner aims at
+    rho: float = 0.995          #: fraction of each effort limit the planner aims at
     eta: float = 0.4            #: relaxation towards a larger bound, per step
     kappa: float = 0.04         #: largest change of sdd per step, as a fraction of (hi - lo)
     seed: float = 0.5           #: |sdd| allowed from rest [path unit / s^2]

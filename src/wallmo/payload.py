@@ -25,6 +25,13 @@ first such sample, and after a sample that fits no payload, the interval is
 the whole ``PAYLOAD_RANGE``.  The latest sample at rest wins, so a new
 panel is learnt at the next rest.
 
+Before its first sample the arm counts as at rest, at zero speed: a plant
+starts at rest and the controller's first step, whose inputs are the zeros
+before the first exchange, holds it there.  So a first sample at rest is
+checked against the speed change from zero and identifies the payload at
+once, one step before the first motion is planned.  After a motion, two
+samples at rest are needed: a single one could be a speed reversal.
+
 Units: q [rad, m, rad], qd [rad/s, m/s, rad/s], tau [N.m, N, N.m], m [kg].
 """
 from __future__ import annotations
@@ -145,8 +152,10 @@ class PayloadEstimate(Stateful):
         self.reset()
 
     def reset(self) -> None:
+        """Before the first sample: the arm counts as at rest, at zero speed (see the module
+        docstring)."""
         self.interval = PAYLOAD_RANGE
-        self.resting = False
+        self.resting = True
         self.qd = self.dqd = (0.0, 0.0, 0.0)
 
     def observe(self, q: Sequence[float], qd: Sequence[float], tau: Sequence[float],

@@ -46,9 +46,24 @@ def test_efforts_no_payload_fits_give_no_interval():
     assert payload.payload_interval(LIFT_Q0, holding(LIFT_Q0, 250.0)) is None   # far too heavy
 
 
-def test_the_estimate_needs_two_samples_at_rest_and_falls_back_to_the_range():
+def test_the_first_sample_at_rest_identifies_the_payload():
+    """Before its first sample the arm counts as at rest at zero speed (a plant starts at rest),
+    so the first sample at rest identifies; one that moves does not, nor does the next."""
+    est = payload.PayloadEstimate()
+    est.observe(LIFT_Q0, REST, holding(LIFT_Q0, 60.0), NOSAT, H)
+    assert est.interval[0] <= 60.0 <= est.interval[1] and est.interval != PAYLOAD_RANGE
+    est.reset()
+    moving = (0.0, 2 * payload.QD_REST, 0.0)
+    est.observe(LIFT_Q0, moving, holding(LIFT_Q0, 60.0), NOSAT, H)
+    est.observe(LIFT_Q0, REST, holding(LIFT_Q0, 60.0), NOSAT, H)
+    assert est.interval == PAYLOAD_RANGE
+
+
+def test_the_estimate_needs_two_samples_at_rest_after_a_motion_and_falls_back_to_the_range():
     est = payload.PayloadEstimate()
     tau = holding(LIFT_Q0, 60.0)
+    est.observe(LIFT_Q0, (0.0, 2 * payload.QD_REST, 0.0), tau, NOSAT, H)   # moving: nothing learnt
+    assert est.interval == PAYLOAD_RANGE
     est.observe(LIFT_Q0, REST, tau, NOSAT, H)
     assert est.interval == PAYLOAD_RANGE                # one sample: could be a speed reversal
     est.observe(LIFT_Q0, REST, tau, NOSAT, H)
@@ -83,7 +98,8 @@ def test_the_controller_identifies_the_payload_at_rest_before_the_lift(m):
     ctrl = Controller("robust", s_max=(1.5, 3.0, 3.0))
     assert ctrl.payload.interval == PAYLOAD_RANGE
     tau = holding(LIFT_Q0, m)
-    for k in range(3):
+    # the first step's inputs are the zeros before the first exchange; the second's identify
+    for k in range(2):
         ctrl.step(k * H, H, Inputs(3, 0.0, 1.0, LIFT_Q0, REST, tau, NOSAT, H))
     lo, hi = ctrl.payload.interval
     assert lo <= m <= hi and hi - lo <= 10.0
@@ -111,7 +127,7 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
     clip (the efforts here are those of an arm at rest: the planner identifies no bound from
     them, and the arm model's bound at the interval handed shapes the path, at the whole range
     4.7 m/s^2 of its heavier end, so that Lift comes to rest after about 0.58 s)."""
-    from wallmo.strategies.robust import Robust
+    from wallmo.strategies.robust import GUARD_SHARE, Robust
 
     xe0 = forward(LIFT_Q0, DEFAULT)
     s_lo, s_hi = limits.path_interval(LIFT, xe0)
@@ -126,7 +142,8 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
             step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u._replace(q=q))
             # the last resort at the interval's budget passes the planner's step unchanged
             assert limits.guard_path(LIFT, s_prev=s, lead=step.lead, s=step.s, s_dot=step.s_dot,
-                                     xe0=xe0, h=H, q=q, payloads=payloads)[1:] == (step.s, step.s_dot)
+                                     xe0=xe0, h=H, q=q, payloads=payloads,
+                                     share=GUARD_SHARE)[1:] == (step.s, step.s_dot)
             s, sd = step.s, step.s_dot
             out.append(s)
         assert s_lo <= s <= s_hi and abs(sd) < 1e-6     # (all but) at rest inside the segment
@@ -191,4 +208,4 @@ def test_random_sessions_never_narrow_past_the_payload(seed):
         mp.setattr(payload.PayloadEstimate, "observe", observe)
         simulation.simulate_scenario(sc, "robust")
     assert all(lo <= m <= hi for lo, hi in seen), (m, sorted(set(seen)))
-    assert seen[1] != PAYLOAD_RANGE
+    assert seen[0] != PAYLOAD_RANGE
