@@ -36,8 +36,6 @@ controller applies once per control period to its proposed path step:
   round within a step (the robust planner's jerk limit) then meets the cap
   early enough to brake as it can, instead of being clipped at the full budget
   by a guard without rise.
-* ``share`` replaces BRAKE_SHARE for a caller that keeps its drives' measured
-  efforts within their limits itself (the robust strategy).
 
 Mode 0 needs no guard of its own: it holds a pose latched from a measured,
 in-range state.  The operational-space correction only pulls the arm back
@@ -310,12 +308,11 @@ class _GuardedPrimitive:
         return bound
 
     def can_bind(self, s_prev: float, s: float, s_dot: float, ds: float, s_dot_stick: float,
-                 direction: float, room: float, h: float, q, rise: float = 0.0,
-                 share: float = BRAKE_SHARE) -> bool:
+                 direction: float, room: float, h: float, q, rise: float = 0.0) -> bool:
         """False when guard_path surely returns the proposed step unchanged, from bounds alone.
 
-        Each drive's budget is at least share (tau_max - |g| - |A| v^2) / |M r| (the budget of
-        guard_path, every term at its worst), and a lower bound of the deceleration
+        Each drive's budget is at least BRAKE_SHARE (tau_max - |g| - |A| v^2) / |M r| (the
+        budget of path_brake, every term at its worst), and a lower bound of the deceleration
         gives a lower bound of the cap (stop_speed grows with it).  The terms are bounded over
         the cell of s_prev from their values at the cell's ends; near the segment's ends, where
         the terms may be missing, and whenever the bound is not clear by a margin, this says True
@@ -336,7 +333,6 @@ class _GuardedPrimitive:
             if left <= 0.0:
                 return True
             a = min(a, BRAKE_SHARE * left / k)
-        a *= share / BRAKE_SHARE
         if not a > 0.0:
             return True
         # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v (h + rise) / 2
@@ -423,7 +419,7 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
                s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE,
-               rise: float = 0.0, share: float = BRAKE_SHARE) -> tuple[int, float, float]:
+               rise: float = 0.0) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
@@ -432,9 +428,7 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     law), else 0.  ``payloads`` [kg] is the payload interval the braking budget
     is taken at (its worse end).  ``rise`` [s]: the cap leaves room for a brake that builds
     up from zero to the budget over ``rise`` (see stop_speed), for a path whose acceleration
-    cannot turn round within a step; 0 caps for a full brake from the next step.  ``share``:
-    of the effort each drive has left, the share budgeted for braking (the budget is linear
-    in it, so path_brake's at BRAKE_SHARE is scaled).  Returns the step unchanged when it is safe; otherwise lead
+    cannot turn round within a step; 0 caps for a full brake from the next step.  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
@@ -453,17 +447,16 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
-    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q, rise, share):
+    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q, rise):
         return lead, s, s_dot
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
     rates, terms = guarded.terms(s_prev)
     a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction)
-    scale = share / BRAKE_SHARE
-    a_rest = min(a_rest, guarded.end_brake[direction]) * scale
+    a_rest = min(a_rest, guarded.end_brake[direction])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
-    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction) * scale)
+    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction))
     h_stop = h + rise
     cap = min(stop_speed(a, room, h_stop), measured_cap(q, rates, direction, a, h_stop, p))
     stick_towards_end = s_dot_stick * direction > 0

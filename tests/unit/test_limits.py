@@ -13,7 +13,6 @@ from wallmo.kinematics import forward, inverse, solve_jacobian
 from wallmo.params import DEFAULT, PAYLOAD_RANGE
 from wallmo.primitives import BY_MODE, LIFT, MOVE, SLIDE
 from wallmo.scenarios import INSTALL_Q0, LIFT_Q0
-from wallmo.strategies.robust import GUARD_SHARE
 
 H = 1e-3
 PRIMS = (MOVE, SLIDE, LIFT)
@@ -114,10 +113,9 @@ def test_a_brake_built_up_over_rise_stops_within_the_room(a, rise):
         assert s <= room * (1 + 1e-12)
 
 
-@pytest.mark.parametrize("share", [limits.BRAKE_SHARE, GUARD_SHARE])
 @pytest.mark.parametrize("prim, sd0", [(LIFT, 3.0), (SLIDE, -3.0), (MOVE, 1.5)],
                          ids=lambda x: getattr(x, "name", x))
-def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0, share):
+def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0):
     """Along a path guarded with rise > 0 (the robust strategy's demand guard), the guard
     without rise (its last resort) passes every step unchanged, and the path still ends at
     rest inside the segment."""
@@ -128,9 +126,9 @@ def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0, share):
     for _ in range(20000):
         q = joints(prim, s, xe0)
         _, s_new, sd_new = limits.guard_path(prim, s_prev=s, lead=0, s=s + sd0 * H, s_dot=sd0, xe0=xe0,
-                                             h=H, q=q, s_dot_stick=sd0, rise=0.02, share=share)
+                                             h=H, q=q, s_dot_stick=sd0, rise=0.02)
         assert limits.guard_path(prim, s_prev=s, lead=0, s=s_new, s_dot=sd_new, xe0=xe0, h=H,
-                                 q=q, share=share)[1:] == (s_new, sd_new)
+                                 q=q)[1:] == (s_new, sd_new)
         assert (s_new - end) * math.copysign(1, sd0) <= 1e-12
         s = s_new
         if abs(sd_new) < 1e-9:

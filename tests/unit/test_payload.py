@@ -127,7 +127,7 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
     clip (the efforts here are those of an arm at rest: the planner identifies no bound from
     them, and the arm model's bound at the interval handed shapes the path, at the whole range
     4.7 m/s^2 of its heavier end, so that Lift comes to rest after about 0.58 s)."""
-    from wallmo.strategies.robust import GUARD_SHARE, Robust
+    from wallmo.strategies.robust import Robust
 
     xe0 = forward(LIFT_Q0, DEFAULT)
     s_lo, s_hi = limits.path_interval(LIFT, xe0)
@@ -142,8 +142,7 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
             step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u._replace(q=q))
             # the last resort at the interval's budget passes the planner's step unchanged
             assert limits.guard_path(LIFT, s_prev=s, lead=step.lead, s=step.s, s_dot=step.s_dot,
-                                     xe0=xe0, h=H, q=q, payloads=payloads,
-                                     share=GUARD_SHARE)[1:] == (step.s, step.s_dot)
+                                     xe0=xe0, h=H, q=q, payloads=payloads)[1:] == (step.s, step.s_dot)
             s, sd = step.s, step.s_dot
             out.append(s)
         assert s_lo <= s <= s_hi and abs(sd) < 1e-6     # (all but) at rest inside the segment

@@ -21,11 +21,6 @@ from .base import Inputs, PathStep, Strategy
 #: Time [s] the demand guard leaves the planner to build up its brake from zero to the guard's
 #: budget (measured: 0.01 s left a random Slide 0.47 mm off its path, 0.04 s cost 2 % of the Lift).
 DEMAND_RISE = 0.02
-#: Share of a drive's effort left after gravity and the velocity terms that both of robust's guards
-#: budget for braking: more than limits.BRAKE_SHARE, whose rest covers what a strategy that does
-#: not watch its efforts leaves to chance, since the planner keeps each measured effort within
-#: ``rho`` of its limit (measured: 0.95 and 1.0 left random Slides 0.50-0.58 mm off their path).
-GUARD_SHARE = 0.9
 
 
 class Robust(Strategy):
@@ -69,7 +64,7 @@ class Robust(Strategy):
         # the path at the full budget, which the drives do not follow.
         sd_dem = guard_path(prim, s_prev=s, lead=0, s=s + s_dot_stick * h, s_dot=s_dot_stick, xe0=xe0,
                             h=h, q=q, p=p, s_dot_stick=s_dot_stick, payloads=u.payloads,
-                            rise=DEMAND_RISE, share=GUARD_SHARE)[2]
+                            rise=DEMAND_RISE)[2]
         planner = self.planner
         sdd = planner.step(sd_dem, s_dot, u.tau, u.sat, h, self._efforts(prim, xe0, s, s_dot, u))
         sd = sd_dem if planner.free else s_dot + sdd * h
@@ -80,6 +75,6 @@ class Robust(Strategy):
         lead = planner.lead
         # the demand is guarded already: this is the last resort, and lead stays the planner's
         s_new, sd = guard_path(prim, s_prev=s, lead=lead, s=s + sd * h, s_dot=sd, xe0=xe0, h=h, q=q,
-                               p=p, s_dot_stick=0.0, payloads=u.payloads, share=GUARD_SHARE)[1:]
+                               p=p, s_dot_stick=0.0, payloads=u.payloads)[1:]
         return PathStep(lead, s_new, sd,
                         k_normal=planner.t.k_normal if planner.recovering else 0.0)
