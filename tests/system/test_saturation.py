@@ -100,7 +100,7 @@ BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for 
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
 #: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
 #: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP, the drives' physics);
-#: interpolated at 40 kg the start, the cruise and the brake together (_START, the planner's).
+#: interpolated at 40 kg the guard's brake budget, which the heavy Slides' path limits (_BUDGET).
 _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload interval identified at "
           "rest (40.6 m/s^2 along this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and "
           "caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
@@ -108,28 +108,28 @@ _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload in
           "at 40 / 60 kg; docs/mechanisms.md)")
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
               "over the step makes the PID's effort ramp inside it (90 kg: 0.87 to 0.99 of joint 1's "
-              "limit) and the planner keeps the end-of-step sample, the ramp's peak, within 0.985 of the "
-              "limit, while the bound holds the limit effort all the time: the cruise loses "
-              "12-25 ms of the 19-27 ms lost (40-130 kg, behind the safe optimum from 15 ms to the first "
+              "limit) and the planner keeps the end-of-step sample, the ramp's peak, within rho of the "
+              "limit, while the bound holds the limit effort all the time: the cruise lost "
+              "12-25 ms of the 19-27 ms lost (rho 0.985; 40-130 kg, behind the safe optimum from 15 ms to the first "
               "brake); joint 1 reaches its limit in the cruise, each followed by the back-off of 0.1 of sdd that keeps "
               "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
               "docs/mechanisms.md); with the payload known, an offline planner through the same loop "
               "still takes 1.057-1.121x (wallmo.system.achievable, a local optimum)")
-_START = ("the loop as a whole: with the first step at 0.8 of the arm model's bound the start is 2.5 ms "
-          "behind the safe optimum at 15 ms (6.5 ms learnt from the efforts alone; the first step cannot "
-          "know the payload, 3.8 m/s^2 for the whole range, 23.7 from the second), the cruise at about "
-          "0.97 of the feasible acceleration adds 2.2 ms, the guard's brake 2.0 ms and the panel's exchange "
-          "delay and the 1 ms sample 1.3 ms: 8.0 ms lost against the 6.6 ms the goal allows "
-          "(docs/mechanisms.md). Not the physics: an offline planner that knows the payload reaches "
-          "1.038x through the same loop (wallmo.system.achievable); the miss is what the online planner "
-          "does not know")
+_BUDGET = ("the guard's brake budget, traded against the path: the first sample at rest identifies the "
+          "payload and the first step takes 0.8 of the arm model's bound, the cruise runs at up to 0.995 of "
+          "the limit, and the panel crosses 0.3 m at 138.76 ms where the goal's 1 ms sample needs 138.0. "
+          "Robust's guards budgeting 0.9 of each drive's effort left instead of 0.8 cross at 137.91 ms "
+          "(1.045x) but leave two of the 2000 random full-stick cases, heavy Slides that saturate joint 3 "
+          "while braking at the segment's end, 0.52-0.53 mm off their path (0.21 mm at 0.8; "
+          "docs/mechanisms.md). Not the physics: an offline planner that knows the payload reaches 1.038x "
+          "through the same loop (wallmo.system.achievable)")
 LIFT_TIME_XFAIL = {
-    (HELD, 40.0): f"measured 1.144x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 60.0): f"measured 1.115x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 90.0): f"measured 1.091x: {_HELD_RAMP}",
-    (HELD, 110.0): f"measured 1.081x: {_HELD_RAMP}",
-    (HELD, 130.0): f"measured 1.077x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.060x: {_GUARD}; and {_START}",
+    (HELD, 40.0): f"measured 1.129x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.109x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 90.0): f"measured 1.086x: {_HELD_RAMP}",
+    (HELD, 110.0): f"measured 1.074x: {_HELD_RAMP}",
+    (HELD, 130.0): f"measured 1.068x: {_HELD_RAMP}",
+    (InterpolatedSetpoint.id, 40.0): f"measured 1.053x: {_GUARD}; and {_BUDGET}",
 }
 
 
