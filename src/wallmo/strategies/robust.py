@@ -51,7 +51,8 @@ class Robust(Strategy):
         if terms is None:
             return None
         sd2 = s_dot * s_dot
-        return tuple(tuple((mr, a_v * sd2 + g) for mr, a_v, g, _ in terms[i::3]) for i in range(3))
+        e = [(mr, a_v * sd2 + g) for mr, a_v, g, _ in terms]
+        return (e[0], e[3]), (e[1], e[4]), (e[2], e[5])
 
     def path_step(self, prim: Primitive, xe0: Pose, s: float, s_dot: float, s_dot_stick: float,
                   h: float, u: Inputs) -> PathStep:
