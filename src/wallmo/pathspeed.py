@@ -156,7 +156,17 @@ def model_interval(pred: EffortPrediction, limit: float, a_min: float,
         l, u = (-limit - b) / a, (limit - b) / a
         if a < 0:
             l, u = u, l
-        lo, hi = (min(lo, l), max(hi, u)) if outer else (max(lo, l), min(hi, u))
+        # min and max written out with the builtins' picks (a tie or a NaN keeps lo or hi)
+        if outer:
+            if l < lo:
+                lo = l
+            if u > hi:
+                hi = u
+        else:
+            if l > lo:
+                lo = l
+            if u < hi:
+                hi = u
     return lo, hi
 
 
@@ -174,7 +184,7 @@ class JointEffortConstraint(Stateful):
         self._ident_tau = tuning.ident_eps * self.tau_max
         self._a_min_tau = tuning.a_min * self.tau_max
         self._rho_tau = tuning.rho * self.tau_max
-        self._slack_tau = tuning.model_slack * self.tau_max
+        self._outer_tau = self._rho_tau + tuning.model_slack * self.tau_max    # the hull's limit
         self.reset()
 
     def reset(self) -> None:
@@ -209,9 +219,9 @@ class JointEffortConstraint(Stateful):
         # an effort that lags or overshoots a fast change of sdd (the drives' modes) makes the
         # identified a too small or too large, so the model's range keeps it; b stays identified
         # (friction, tracking errors)
-        a_lo, a_hi = min(p[0] for p in pred), max(p[0] for p in pred)
-        lo, hi = self._interval(x, tau, False, min(max(a, a_lo), a_hi))
-        ml, mu = model_interval(pred, self._rho_tau + self._slack_tau, self._a_min_tau, outer=True)
+        a_pred = [p[0] for p in pred]
+        lo, hi = self._interval(x, tau, False, min(max(a, min(a_pred)), max(a_pred)))
+        ml, mu = model_interval(pred, self._outer_tau, self._a_min_tau, outer=True)
         return max(lo, ml), min(hi, mu)
 
     def _interval(self, x: float, tau: float, sat: bool, a: float) -> tuple[float, float]:
