@@ -36,6 +36,8 @@ controller applies once per control period to its proposed path step:
   round within a step (the robust planner's jerk limit) then meets the cap
   early enough to brake as it can, instead of being clipped at the full budget
   by a guard without rise.
+* ``shares`` replaces BRAKE_SHARE per drive, for a caller that measures how
+  well the model explains each drive's effort (the robust strategy).
 
 Mode 0 needs no guard of its own: it holds a pose latched from a measured,
 in-range state.  The operational-space correction only pulls the arm back
@@ -207,16 +209,20 @@ def _brake_terms(prim, s: float, xe0, p: RobotParams, models) -> tuple[tuple, tu
     return r, tuple(terms)
 
 
-def _brake(terms, sd2: float, direction: float) -> float:
-    """path_brake's deceleration from its terms at s_dot^2 = sd2, braking in ``direction``."""
+def _brake(terms, sd2: float, direction: float, shares: Sequence[float] | None = None) -> float:
+    """path_brake's deceleration from its terms at s_dot^2 = sd2, braking in ``direction``;
+    ``shares``: each drive's share of what it has left (BRAKE_SHARE for every drive if None)."""
     best = math.inf
+    i = 0
     for mr, a_v, g, tau_max in terms:
+        share = BRAKE_SHARE if shares is None else shares[i % 3]
+        i += 1
         k = -direction * mr                     # effort per unit of braking
         if abs(k) < 1e-12:
             continue
         e = a_v * sd2 + g                       # effort at zero path acceleration
         left = tau_max - (e if k > 0 else -e)
-        best = min(best, max(0.0, BRAKE_SHARE * left / abs(k)))
+        best = min(best, max(0.0, share * left / abs(k)))
     return best
 
 
@@ -257,7 +263,7 @@ class _GuardedPrimitive:
     cells of the segment, which tell when the guard cannot bind (:meth:`can_bind`)."""
 
     __slots__ = ("prim", "xe0", "p", "payloads", "models", "s_lo", "s_hi", "end_brake",
-                 "s_last", "terms_last", "cells", "ends", "room_lo", "room_hi")
+                 "s_last", "terms_last", "cells", "ends", "room_lo", "room_hi", "end_terms")
 
     def __init__(self, prim, xe0: tuple, p: RobotParams, payloads: tuple[float, float]):
         self.prim, self.xe0, self.p, self.payloads = prim, xe0, p, payloads
@@ -269,9 +275,18 @@ class _GuardedPrimitive:
         self.terms_last = None
         self.cells: dict[int, tuple | None] = {}
         self.ends: dict[int, tuple] = {}
+        self.end_terms: dict[float, tuple | None] = {}
         # a measured joint's room to the nearer of its two limits is room_lo or room_hi less q
         self.room_lo = tuple(p.q_min[i] + MARGIN[i] for i in range(3))
         self.room_hi = tuple(p.q_max[i] - MARGIN[i] for i in range(3))
+
+    def end_brake_with(self, direction: float, shares: Sequence[float]) -> float:
+        """end_brake[direction] with each drive's share of what it has left given."""
+        if direction not in self.end_terms:
+            s_end = self.s_hi if direction > 0 else self.s_lo
+            self.end_terms[direction] = _brake_terms(self.prim, s_end, self.xe0, self.p, self.models)[1]
+        terms = self.end_terms[direction]
+        return 0.0 if terms is None else _brake(terms, 0.0, direction, shares)
 
     def terms(self, s: float):
         """(dq/ds, braking terms) at s (see _brake_terms)."""
@@ -308,11 +323,12 @@ class _GuardedPrimitive:
         return bound
 
     def can_bind(self, s_prev: float, s: float, s_dot: float, ds: float, s_dot_stick: float,
-                 direction: float, room: float, h: float, q, rise: float = 0.0) -> bool:
+                 direction: float, room: float, h: float, q, rise: float = 0.0,
+                 shares: Sequence[float] | None = None) -> bool:
         """False when guard_path surely returns the proposed step unchanged, from bounds alone.
 
-        Each drive's budget is at least BRAKE_SHARE (tau_max - |g| - |A| v^2) / |M r| (the
-        budget of path_brake, every term at its worst), and a lower bound of the deceleration
+        Each drive's budget is at least its share (BRAKE_SHARE, or ``shares``) of
+        (tau_max - |g| - |A| v^2) / |M r| (guard_path's budget, every term at its worst), and a lower bound of the deceleration
         gives a lower bound of the cap (stop_speed grows with it).  The terms are bounded over
         the cell of s_prev from their values at the cell's ends; near the segment's ends, where
         the terms may be missing, and whenever the bound is not clear by a margin, this says True
@@ -327,12 +343,15 @@ class _GuardedPrimitive:
         drives, rates = cell
         v = max(abs(s_dot), abs(s_dot_stick), abs(ds) / h)
         v2 = v * v
-        a = self.end_brake[direction]
+        a = self.end_brake[direction] if shares is None else self.end_brake_with(direction, shares)
+        i = 0
         for free, a_v, k in drives:
+            share = BRAKE_SHARE if shares is None else shares[i % 3]
+            i += 1
             left = free - a_v * v2
             if left <= 0.0:
                 return True
-            a = min(a, BRAKE_SHARE * left / k)
+            a = min(a, share * left / k)
         if not a > 0.0:
             return True
         # the cap is at least v when the distance to stop from v, v^2 / (2 a) + v (h + rise) / 2
@@ -419,7 +438,7 @@ def measured_cap(q: Sequence[float], rates: Sequence[float], direction: float, a
 def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h: float,
                q: Sequence[float], p: RobotParams = DEFAULT,
                s_dot_stick: float = 0.0, payloads: tuple[float, float] = PAYLOAD_RANGE,
-               rise: float = 0.0) -> tuple[int, float, float]:
+               rise: float = 0.0, shares: Sequence[float] | None = None) -> tuple[int, float, float]:
     """The controller's proposed step (lead, s, s_dot) from s_prev, kept in the safe workspace.
 
     ``xe0`` is the primitive's latched start pose, ``h`` the control period [s],
@@ -428,7 +447,8 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     law), else 0.  ``payloads`` [kg] is the payload interval the braking budget
     is taken at (its worse end).  ``rise`` [s]: the cap leaves room for a brake that builds
     up from zero to the budget over ``rise`` (see stop_speed), for a path whose acceleration
-    cannot turn round within a step; 0 caps for a full brake from the next step.  Returns the step unchanged when it is safe; otherwise lead
+    cannot turn round within a step; 0 caps for a full brake from the next step.  ``shares``:
+    each drive's share of what it has left budgeted for braking (BRAKE_SHARE if None).  Returns the step unchanged when it is safe; otherwise lead
     is 0 and the guard sets the path: from s_prev at the capped speed (see the
     module docstring; no faster than the stick, or than the proposal when
     s_dot_stick is 0), s inside path_interval.  A joint may lead only while the
@@ -447,16 +467,17 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     s_lo, s_hi = guarded.s_lo, guarded.s_hi
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
-    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q, rise):
+    if not guarded.can_bind(s_prev, s, s_dot, ds, s_dot_stick, direction, room, h, q, rise, shares):
         return lead, s, s_dot
     # Each drive's budget is linear in s_dot^2, so over the speeds up to v its worst is at
     # s_dot = 0 or v.  v is the fastest speed asked for, but no more than the cap at rest:
     # a capped step then does not depend on what was asked.
     rates, terms = guarded.terms(s_prev)
-    a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction)
-    a_rest = min(a_rest, guarded.end_brake[direction])
+    a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction, shares)
+    a_rest = min(a_rest, guarded.end_brake[direction] if shares is None else
+                 guarded.end_brake_with(direction, shares))
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
-    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction))
+    a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction, shares))
     h_stop = h + rise
     cap = min(stop_speed(a, room, h_stop), measured_cap(q, rates, direction, a, h_stop, p))
     stick_towards_end = s_dot_stick * direction > 0

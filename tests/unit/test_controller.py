@@ -92,12 +92,13 @@ def _closed_loop(ctrl, plant, sc, k0, n):
 def test_state_round_trip_resumes_bit_identically(strategy):
     """The saturating Lift: state taken after 0.1 s and restored into fresh objects resumes exactly.
     The controller's state is its 15 numbers, the predictor's 25 (wallmo.prediction), the payload
-    estimate's 9 (wallmo.payload), then the strategy's (robust: the planner's 37 and its top speed)."""
+    estimate's 9 (wallmo.payload), then the strategy's (robust: the planner's 37, its top speed, the
+    3 drives' unexplained efforts, their 3 guard shares and whether those are held)."""
     sc = scenarios.get("lift")
     ctrl, plant = Controller(strategy, s_max=sc.s_max), Plant(sc.q0, payload=sc.payload)
     _closed_loop(ctrl, plant, sc, 0, 100)
     state, plant_state = ctrl.get_state(), plant.get_state()
-    assert len(state) == (15 + 25 + 9 + 38 if strategy == "robust" else 15 + 25 + 9)
+    assert len(state) == (15 + 25 + 9 + 38 + 7 if strategy == "robust" else 15 + 25 + 9)
     ahead = _closed_loop(ctrl, plant, sc, 100, 50)
     ctrl2, plant2 = Controller(strategy, s_max=sc.s_max), Plant(sc.q0, payload=sc.payload)
     ctrl2.set_state(state)

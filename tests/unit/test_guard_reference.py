@@ -18,6 +18,8 @@ from wallmo.kinematics import forward, inverse, solve_jacobian
 from wallmo.params import DEFAULT, PAYLOAD_RANGE
 from wallmo.primitives import LIFT, MOVE, SLIDE
 from wallmo.scenarios import INSTALL_Q0, LIFT_Q0
+from wallmo.limits import BRAKE_SHARE
+from wallmo.strategies.robust import DEMAND_RISE, SHARE_TRUSTED
 from wallmo.study_cases import START
 
 H = 1e-3
@@ -30,7 +32,7 @@ def joints(prim, s, xe0, p):
         return None
 
 
-def reference_brake(prim, s, s_dot, xe0, direction, p, payloads):
+def reference_brake(prim, s, s_dot, xe0, direction, p, payloads, shares=None):
     q = joints(prim, s, xe0, p)
     if q is None:
         return 0.0, (0.0, 0.0, 0.0)
@@ -59,11 +61,12 @@ def reference_brake(prim, s, s_dot, xe0, direction, p, payloads):
                 continue
             e = (mdr + vg[i] - g[i]) * sd2 + g[i]
             left = p.tau_max[i] - (e if k > 0 else -e)
-            best = min(best, max(0.0, limits.BRAKE_SHARE * left / abs(k)))
+            share = limits.BRAKE_SHARE if shares is None else shares[i]
+            best = min(best, max(0.0, share * left / abs(k)))
     return best, r
 
 
-def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, payloads, rise):
+def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, payloads, rise, shares):
     ds = s - s_prev
     asked = s_dot_stick if s_dot_stick != 0.0 else (s_dot if s_dot != 0.0 else ds / h)
     if asked == 0.0 and ds == 0.0:
@@ -75,10 +78,10 @@ def reference_guard(prim, *, s_prev, lead, s, s_dot, xe0, h, q, p, s_dot_stick, 
     s_lo, s_hi = limits.path_interval(prim, xe0, p)
     s_end = s_hi if direction > 0 else s_lo
     room = max(0.0, direction * (s_end - s_prev))
-    a_rest, rates = reference_brake(prim, s_prev, 0.0, xe0, direction, p, payloads)
-    a_rest = min(a_rest, reference_brake(prim, s_end, 0.0, xe0, direction, p, payloads)[0])
+    a_rest, rates = reference_brake(prim, s_prev, 0.0, xe0, direction, p, payloads, shares)
+    a_rest = min(a_rest, reference_brake(prim, s_end, 0.0, xe0, direction, p, payloads, shares)[0])
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), limits.stop_speed(a_rest, room, h))
-    a = min(a_rest, reference_brake(prim, s_prev, v, xe0, direction, p, payloads)[0])
+    a = min(a_rest, reference_brake(prim, s_prev, v, xe0, direction, p, payloads, shares)[0])
     # a brake built up over rise stops within v^2 / (2 a) + v (h + rise) / 2
     cap = min(limits.stop_speed(a, room, h + rise), limits.measured_cap(q, rates, direction, a, h + rise, p))
     stick_towards_end = s_dot_stick * direction > 0
@@ -101,10 +104,15 @@ def same(a, b) -> bool:
 STARTS = (LIFT_Q0, INSTALL_Q0, START[("move", -1)], START[("slide", 1)])
 
 
-@pytest.mark.parametrize("rise", [0.0, 0.02])
+#: (rise, shares): the plain guard, and guards with a share per drive as the robust strategy's
+GUARDS = [(0.0, None), (0.02, None), (0.0, (SHARE_TRUSTED, 0.85, BRAKE_SHARE)),
+          (DEMAND_RISE, (SHARE_TRUSTED, BRAKE_SHARE, 0.9))]
+
+
+@pytest.mark.parametrize("rise, shares", GUARDS)
 @pytest.mark.parametrize("payloads", [PAYLOAD_RANGE, (40.0, 60.0), (118.0, 130.0)])
 @pytest.mark.parametrize("prim", (MOVE, SLIDE, LIFT), ids=lambda p: p.name)
-def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads, rise):
+def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads, rise, shares):
     rng = random.Random(f"{prim.name}{payloads}")
     p = DEFAULT
     skipped = bound = 0
@@ -121,7 +129,7 @@ def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads, rise
             q = tuple(v + rng.gauss(0.0, 0.01) for v in on_path)
             lead = rng.choice((0, 1, 2, 3))
             kw = dict(s_prev=s_prev, lead=lead, s=s, s_dot=s_dot, xe0=xe0, h=H, q=q, p=p,
-                      s_dot_stick=stick, payloads=payloads, rise=rise)
+                      s_dot_stick=stick, payloads=payloads, rise=rise, shares=shares)
             want = reference_guard(prim, **kw)
             assert same(limits.guard_path(prim, **kw), want), kw
             bound += want != (lead, s, s_dot)
@@ -129,7 +137,7 @@ def test_scalar_guard_equals_the_reference_on_sample_states(prim, payloads, rise
             direction = 1.0 if (ds if ds != 0.0 else s_dot) > 0 else -1.0
             g = limits._guarded(prim, xe0, p, payloads)
             room = max(0.0, direction * ((g.s_hi if direction > 0 else g.s_lo) - s_prev))
-            skipped += not g.can_bind(s_prev, s, s_dot, ds, stick, direction, room, H, q, rise)
+            skipped += not g.can_bind(s_prev, s, s_dot, ds, stick, direction, room, H, q, rise, shares)
             for sd in (0.0, s_dot):
                 assert same(limits.path_brake(prim, s_prev, sd, xe0, direction, p, payloads=payloads),
                             reference_brake(prim, s_prev, sd, xe0, direction, p, payloads))

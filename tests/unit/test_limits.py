@@ -13,6 +13,7 @@ from wallmo.kinematics import forward, inverse, solve_jacobian
 from wallmo.params import DEFAULT, PAYLOAD_RANGE
 from wallmo.primitives import BY_MODE, LIFT, MOVE, SLIDE
 from wallmo.scenarios import INSTALL_Q0, LIFT_Q0
+from wallmo.strategies.robust import SHARE_TRUSTED
 
 H = 1e-3
 PRIMS = (MOVE, SLIDE, LIFT)
@@ -113,9 +114,10 @@ def test_a_brake_built_up_over_rise_stops_within_the_room(a, rise):
         assert s <= room * (1 + 1e-12)
 
 
+@pytest.mark.parametrize("shares", [None, (SHARE_TRUSTED,) * 3])
 @pytest.mark.parametrize("prim, sd0", [(LIFT, 3.0), (SLIDE, -3.0), (MOVE, 1.5)],
                          ids=lambda x: getattr(x, "name", x))
-def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0):
+def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0, shares):
     """Along a path guarded with rise > 0 (the robust strategy's demand guard), the guard
     without rise (its last resort) passes every step unchanged, and the path still ends at
     rest inside the segment."""
@@ -126,9 +128,9 @@ def test_the_guard_with_rise_caps_below_the_one_without(prim, sd0):
     for _ in range(20000):
         q = joints(prim, s, xe0)
         _, s_new, sd_new = limits.guard_path(prim, s_prev=s, lead=0, s=s + sd0 * H, s_dot=sd0, xe0=xe0,
-                                             h=H, q=q, s_dot_stick=sd0, rise=0.02)
+                                             h=H, q=q, s_dot_stick=sd0, rise=0.02, shares=shares)
         assert limits.guard_path(prim, s_prev=s, lead=0, s=s_new, s_dot=sd_new, xe0=xe0, h=H,
-                                 q=q)[1:] == (s_new, sd_new)
+                                 q=q, shares=shares)[1:] == (s_new, sd_new)
         assert (s_new - end) * math.copysign(1, sd0) <= 1e-12
         s = s_new
         if abs(sd_new) < 1e-9:
@@ -214,3 +216,35 @@ def test_controller_reference_never_leaves_the_segment(mode, alpha, strategy):
     end = hi if alpha > 0 else lo
     assert max(abs(v - end) for v in seen[2500:3000]) < 1e-6      # held at the end
     assert abs(seen[-1] - end) > 0.05                            # and moved back
+
+
+def test_robust_guard_shares_follow_the_model_error_and_are_held_while_braking():
+    """Robust's guards budget SHARE_TRUSTED of what a drive has left where the arm model explains the
+    drive's effort, BRAKE_SHARE from ERROR_TOL of its limit unexplained (linear in between), and hold
+    the shares from the step the guard first brakes the demand, whatever the efforts do then."""
+    from wallmo.strategies.robust import ERROR_TOL, Robust
+
+    law = Robust(DEFAULT)
+    law.reset()
+    assert law._shares() == (SHARE_TRUSTED,) * 3
+    tm = DEFAULT.tau_max
+    law.unexplained = (ERROR_TOL * tm[0], 0.0, 0.5 * ERROR_TOL * tm[2])
+    shares = law._shares()
+    assert shares[0] == pytest.approx(limits.BRAKE_SHARE) and shares[1] == SHARE_TRUSTED
+    assert shares[2] == pytest.approx(0.5 * (SHARE_TRUSTED + limits.BRAKE_SHARE))
+    law.reset()
+    xe0 = forward(LIFT_Q0, DEFAULT)
+    s, sd, held = 0.0, 0.0, None
+    for k in range(400):
+        q = inverse(LIFT.pose(s, xe0), check_limits=False)
+        # efforts that drift away from the model: the unexplained efforts keep growing
+        tau = (0.5 * k, 2.0 * k, 0.2 * k)
+        u = Inputs(3, 1.0, 1.0, q, (0.0, 0.0, 0.0), tau, (False,) * 3, (40.0, 45.0))
+        step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u)
+        if law.latched and held is None:
+            held = law.shares
+            assert held == law._shares()     # the shares of the step that first braked
+        if held is not None:
+            assert law.shares == held
+        s, sd = step.s, step.s_dot
+    assert held is not None and law._shares() != held

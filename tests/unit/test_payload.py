@@ -142,7 +142,8 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
             step = law.path_step(LIFT, xe0, s, sd, 4.32, H, u._replace(q=q))
             # the last resort at the interval's budget passes the planner's step unchanged
             assert limits.guard_path(LIFT, s_prev=s, lead=step.lead, s=step.s, s_dot=step.s_dot,
-                                     xe0=xe0, h=H, q=q, payloads=payloads)[1:] == (step.s, step.s_dot)
+                                     xe0=xe0, h=H, q=q, payloads=payloads,
+                                     shares=law.shares)[1:] == (step.s, step.s_dot)
             s, sd = step.s, step.s_dot
             out.append(s)
         assert s_lo <= s <= s_hi and abs(sd) < 1e-6     # (all but) at rest inside the segment
