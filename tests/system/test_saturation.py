@@ -99,11 +99,10 @@ def test_cosimulation_is_the_reference_simulation(runs, bounds, case):
 BOUND_CASES = [study_cases.StudyCase("lift", 1, study_cases.BOUND_SPEED, m) for m in study_cases.BOUND_PAYLOADS]
 #: What keeps robust's Lift from 1.05 t*_safe, measured on this SSP at 1 ms (t/t*_safe), per
 #: (setpoint mode, payload).  At 40 and 60 kg the joint-limit guard brakes for q2's range before
-#: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP, the drives' physics);
-#: interpolated at 40 kg the guard's brake budget, which the heavy Slides' path limits (_BUDGET).
+#: 0.3 m (_GUARD); held, the acceleration phase loses time (_HELD_RAMP, the drives' physics).
 _GUARD = ("the joint-limit guard: it brakes within the efforts of the payload interval identified at "
-          "rest (40.6 m/s^2 along this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and "
-          "caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
+          "rest, 0.95 of what joint 1 has left where the arm model explains its effort (48.2 m/s^2 along "
+          "this Lift at 40 kg, where the safe optimum brakes at up to 55.7) and caps the demand for a brake the planner builds up over 20 ms, so the speed is capped before "
           "0.3 m (the whole range's 19.9 m/s^2 took 1.250x / 1.156x held, 1.174x / 1.097x interpolated "
           "at 40 / 60 kg; docs/mechanisms.md)")
 _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives: a speed reference held "
@@ -115,21 +114,12 @@ _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives
               "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
               "docs/mechanisms.md); with the payload known, an offline planner through the same loop "
               "still takes 1.057-1.121x (wallmo.system.achievable, a local optimum)")
-_BUDGET = ("the guard's brake budget, traded against the path: the first sample at rest identifies the "
-          "payload and the first step takes 0.8 of the arm model's bound, the cruise runs at up to 0.995 of "
-          "the limit, and the panel crosses 0.3 m at 138.76 ms where the goal's 1 ms sample needs 138.0. "
-          "Robust's guards budgeting 0.9 of each drive's effort left instead of 0.8 cross at 137.91 ms "
-          "(1.045x) but leave two of the 2000 random full-stick cases, heavy Slides that saturate joint 3 "
-          "while braking at the segment's end, 0.52-0.53 mm off their path (0.21 mm at 0.8; "
-          "docs/mechanisms.md). Not the physics: an offline planner that knows the payload reaches 1.038x "
-          "through the same loop (wallmo.system.achievable)")
 LIFT_TIME_XFAIL = {
-    (HELD, 40.0): f"measured 1.129x: {_GUARD}; and {_HELD_RAMP}",
-    (HELD, 60.0): f"measured 1.109x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 40.0): f"measured 1.121x: {_GUARD}; and {_HELD_RAMP}",
+    (HELD, 60.0): f"measured 1.103x: {_GUARD}; and {_HELD_RAMP}",
     (HELD, 90.0): f"measured 1.086x: {_HELD_RAMP}",
     (HELD, 110.0): f"measured 1.074x: {_HELD_RAMP}",
     (HELD, 130.0): f"measured 1.068x: {_HELD_RAMP}",
-    (InterpolatedSetpoint.id, 40.0): f"measured 1.053x: {_GUARD}; and {_BUDGET}",
 }
 
 
