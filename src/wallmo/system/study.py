@@ -24,7 +24,7 @@ from ..drives import HELD, SETPOINT_MODES
 from ..dynamics import arm_model
 from ..kinematics import forward
 from ..limits import BRAKE_SHARE, LOAD_MAX, MARGIN, path_brake, stop_speed
-from ..strategies.robust import DEMAND_RISE
+from ..strategies.robust import DEMAND_RISE, SHARE_TRUSTED
 from ..params import DEFAULT
 from ..payload import payload_interval
 from ..prediction import JACOBI_DELAY
@@ -611,8 +611,10 @@ def _report_safe_bound(bound_rows: list[dict[str, Any]]) -> list[str]:
         "the whole payload range until then, as the controller is not told the payload): at 40 kg "
         f"{light[0]:g}-{light[1]:g} kg and {a_guard:.3g} m/s^2 along this path, where the whole range's "
         f"worse end gives {a_full:.3g} m/s^2 and would cap the path speed at {cap_03:.3g} m/s at 0.3 m. "
-        "The robust strategy's guard on the joystick's demand leaves the planner "
-        f"{DEMAND_RISE * 1000:g} ms to build up that brake (docs/mechanisms.md). "
+        f"The robust strategy's guards budget up to {SHARE_TRUSTED:g} instead, where the arm model has "
+        "explained the drive's measured effort when they first brake (here about "
+        f"{a_guard * SHARE_TRUSTED / BRAKE_SHARE:.3g} m/s^2), and the guard on the joystick's demand "
+        f"leaves the planner {DEMAND_RISE * 1000:g} ms to build up that brake (docs/mechanisms.md). "
         "The safe optimal motion at 40 kg brakes at up to "
         f"{a_40:.3g} m/s^2 and passes 0.3 m at {sd_40:.3g} m/s.",
         "",
