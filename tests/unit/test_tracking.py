@@ -144,16 +144,17 @@ def test_random_poses_robust_switches_at_most_5_per_s():
 
 UNSATURATED_LONG_REASON = (
     "measured over the 2000 cases: 1 unsaturated case above 0.1 mm, nominal's (0.1244 mm, case 1423: "
-    "Lift - held at 85.7 kg); robust's unsaturated cases are within 0.0780 mm (179 of 2000, case 889: "
+    "Lift - held at 85.7 kg); robust's unsaturated cases are within 0.0780 mm (176 of 2000, case 889: "
     "Slide + held at 41.1 kg) since its planner takes the arm model's bound at the identified payload "
     "interval (0.4519 mm in case 687, a Slide + held at 41.0 kg, and 0.1710 mm in case 1294 before)")
 
 
 @pytest.mark.long
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
-    """Measured: 0.4209 mm worst (case 809, Slide - held at 101.9 kg; case 33, Slide - held at 54.9 kg,
+    """Measured: 0.4040 mm worst (case 809, Slide - held at 101.9 kg; case 33, Slide - held at 54.9 kg,
     which saturates joints 1 and 3 throughout, 0.3836 mm; 0.4501 mm before the first sample at rest
-    identified and rho was 0.995, 0.300 mm before the arm model's bound), no end stop."""
+    identified, rho was 0.995 and the guards' shares followed the model's error, 0.300 mm before the
+    arm model's bound), no end stop."""
     check_robust(2000)
 
 
