@@ -27,7 +27,8 @@ DEMAND_RISE = 0.02
 #: its effort (limits.BRAKE_SHARE's 0.8 covers the model's errors unmeasured; docs/mechanisms.md).
 SHARE_TRUSTED = 0.95
 #: Effort the model does not explain, as a share of the drive's limit, at which the drive's share
-#: is back at BRAKE_SHARE (linear in between; heavy Slides at the workspace's edge show 20-30 %).
+#: is back at BRAKE_SHARE (linear in between; heavy Slides near the workspace's edge show 14-26 %
+#: when their guard first brakes).
 ERROR_TOL = 0.05
 #: Time constant [s] of the low-pass filter on that effort: the drives' ringing passes, a sustained
 #: error (a saturated neighbour, the pose correction after it) stays.
