@@ -280,8 +280,11 @@ class _GuardedPrimitive:
         self.room_lo = tuple(p.q_min[i] + MARGIN[i] for i in range(3))
         self.room_hi = tuple(p.q_max[i] - MARGIN[i] for i in range(3))
 
-    def end_brake_with(self, direction: float, shares: Sequence[float]) -> float:
-        """end_brake[direction] with each drive's share of what it has left given."""
+    def end_decel(self, direction: float, shares: Sequence[float] | None = None) -> float:
+        """The deceleration at rest at the segment's end in ``direction``: end_brake, or with each
+        drive's share of what it has left given."""
+        if shares is None:
+            return self.end_brake[direction]
         if direction not in self.end_terms:
             s_end = self.s_hi if direction > 0 else self.s_lo
             self.end_terms[direction] = _brake_terms(self.prim, s_end, self.xe0, self.p, self.models)[1]
@@ -343,7 +346,7 @@ class _GuardedPrimitive:
         drives, rates = cell
         v = max(abs(s_dot), abs(s_dot_stick), abs(ds) / h)
         v2 = v * v
-        a = self.end_brake[direction] if shares is None else self.end_brake_with(direction, shares)
+        a = self.end_decel(direction, shares)
         i = 0
         for free, a_v, k in drives:
             share = BRAKE_SHARE if shares is None else shares[i % 3]
@@ -474,8 +477,7 @@ def guard_path(prim, *, s_prev: float, lead: int, s: float, s_dot: float, xe0, h
     # a capped step then does not depend on what was asked.
     rates, terms = guarded.terms(s_prev)
     a_rest = 0.0 if terms is None else _brake(terms, 0.0, direction, shares)
-    a_rest = min(a_rest, guarded.end_brake[direction] if shares is None else
-                 guarded.end_brake_with(direction, shares))
+    a_rest = min(a_rest, guarded.end_decel(direction, shares))
     v = min(max(abs(s_dot), abs(s_dot_stick), abs(ds) / h), stop_speed(a_rest, room, h))
     a = min(a_rest, 0.0 if terms is None else _brake(terms, v * v, direction, shares))
     h_stop = h + rise
