@@ -15,21 +15,27 @@ Runs of the FMUs on the SSP, with your own FMUs in place of ours, are the API of
 :mod:`wallmo.api` (``wallmo.run``, ``wallmo.compare``, ``wallmo.check_fmu``, ...),
 imported on first use.
 """
-from .params import DEFAULT, RobotParams
-from .signals import FIELDS, UNITS
-from .simulation import simulate
+import importlib
 
-#: The Python API of runs on the SSP (:mod:`wallmo.api`), imported on first use: importing
-#: wallmo itself loads neither the system layer nor fmpy.
+#: The Python API of runs on the SSP (:mod:`wallmo.api`).
 API = ("run", "compare", "check_fmu", "Result", "RunError", "RunFailed", "path_error", "targets",
        "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values")
 
-__all__ = ["DEFAULT", "RobotParams", "FIELDS", "UNITS", "simulate", *API]
+#: Every exported name and the module it comes from, imported on first use: importing wallmo
+#: itself loads nothing (not numpy, not fmpy), so that the ``wallmo`` command takes Ctrl-C
+#: from its first moment (wallmo.console).
+EXPORTS = {"DEFAULT": "params", "RobotParams": "params", "FIELDS": "signals", "UNITS": "signals",
+           "simulate": "simulation", **{name: "api" for name in API}}
+
+__all__ = list(EXPORTS)
 __version__ = "0.1.0"
 
 
 def __getattr__(name: str):
-    if name in API:
-        from . import api
-        return getattr(api, name)
+    if name in EXPORTS:
+        return getattr(importlib.import_module(f".{EXPORTS[name]}", __name__), name)
     raise AttributeError(f"module 'wallmo' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(EXPORTS))

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from . import scenarios
+from .console import INTERRUPTED, INTERRUPTED_LINE
 from .controller import STRATEGY_IDS
 from .params import PAYLOAD_RANGE
 from .system.text import table_cell
@@ -325,6 +326,7 @@ def cmd_accept(args: argparse.Namespace) -> int:
 
     from .acceptance.cases import QUICK
     from .acceptance.report import write_summary
+    from .system import interrupts
     from .system.run import file_sha256
 
     if importlib.util.find_spec("pytest") is None:
@@ -353,7 +355,14 @@ def cmd_accept(args: argparse.Namespace) -> int:
             for old in results.glob("*"):
                 old.unlink()
         sys.stdout.flush()
-        status = subprocess.run(cmd).returncode
+        with interrupts.children_ignore_sigint():      # Ctrl-C ends the suite from here, in one line
+            suite = subprocess.Popen(cmd)
+        try:
+            status = suite.wait()
+        finally:
+            if suite.poll() is None:
+                suite.kill()
+                suite.wait()
     if not junit.is_file():
         raise CliError(f"pytest ended with status {status} before writing {junit}")
     about = {"strategy": args.strategy, "master": args.master, "SSP": f"{ssp} (SHA-256 {file_sha256(ssp)[:16]})"}
@@ -557,26 +566,11 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         return 1
     except KeyboardInterrupt:
-        print("wallmo: interrupted", file=sys.stderr)
-        return 130
-
-
-def script() -> None:
-    """The console entry point: :func:`main`, then exit without interpreter teardown.
-
-    pythonfmu 0.7.0's native FMU library can corrupt the heap while the interpreter
-    tears down after FMUs ran in-process (an abort after a successful run; PythonFMU
-    issue #228).  The output is flushed and the process ends with main's status.
-    """
-    import contextlib
-    import os
-
-    status = main()
-    for stream in (sys.stdout, sys.stderr):
-        with contextlib.suppress(OSError):   # e.g. a closed pipe
-            stream.flush()
-    os._exit(status)
+        print(INTERRUPTED_LINE, file=sys.stderr)
+        return INTERRUPTED
 
 
 if __name__ == "__main__":
+    from .console import script
+
     script()

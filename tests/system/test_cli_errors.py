@@ -1,17 +1,21 @@
 """The command line on bad input: one clear line on stderr, exit status 1, never a traceback;
-results written so that an interrupted run leaves nothing that looks complete; Ctrl-C."""
+results written so that an interrupted run leaves nothing that looks complete; Ctrl-C in every
+phase, sent when the command reaches it (tests/system/sigint_at.py), never after a sleep."""
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
 import sys
-import time
 import zipfile
+from pathlib import Path
 
 import pytest
 
 from wallmo.system import run as run_mod
+
+#: The checkout: the folder ``python -m tests.system.sigint_at`` runs in.
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def wallmo(*args, cwd=None, timeout=300):
@@ -105,13 +109,12 @@ def test_missing_ssp_is_one_line(tmp_path):
     ("a_file/sub", "Not a directory"),
     ("/proc/wallmo_out", ""),
 ])
-def test_unwritable_output_folder_is_one_line_before_the_run(built, tmp_path, out, text):
+def test_unwritable_output_folder_is_one_line_before_the_run(tmp_path, out, text):
+    """Refused before the run reads its SSP: a missing SSP is not what it reports."""
     (tmp_path / "a_file").write_text("not a folder")
     target = str(tmp_path / out) if not out.startswith("/") else out
-    t0 = time.monotonic()
-    p = wallmo("run", "install", "--ssp", str(built["ssp"]), "--out", target, cwd=tmp_path)
+    p = wallmo("run", "install", "--ssp", str(tmp_path / "missing.ssp"), "--out", target, cwd=tmp_path)
     one_line_error(p, f"cannot write to the output folder {target}: ", text)
-    assert time.monotonic() - t0 < 30          # refused before the 5.8 s install run
 
 
 def test_outputs_appear_complete_or_not_at_all(tmp_path, monkeypatch):
@@ -178,21 +181,69 @@ def test_results_csv_is_never_half_written(tmp_path, monkeypatch):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.csv", "results.units.csv"]
 
 
-@pytest.mark.parametrize("delay", [1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
-def test_ctrl_c_stops_a_run_cleanly(built, tmp_path, delay):
-    """SIGINT at several moments of an install run (60 s simulated, at least 10 s under fmpy; the
-    plain 5.8 s install ends within 3 s): exit status 130, one line, no traceback, no crash of the
-    FMUs' native library, nothing that looks complete."""
+def interrupted_at(phase: str, tmp_path, *args: str) -> subprocess.CompletedProcess:
+    """``wallmo ARGS`` with SIGINT sent at ``phase`` (tests/system/sigint_at.py), checked: the
+    phase was reached, and the command ended with status 130 and one line, no traceback, no
+    crash of the FMUs' native library."""
+    mark = tmp_path / "sigint_phase"
+    p = subprocess.run([sys.executable, "-m", "tests.system.sigint_at", phase, *args], cwd=ROOT,
+                       env={**os.environ, "WALLMO_SIGINT_MARK": str(mark)}, capture_output=True, text=True,
+                       timeout=600)
+    assert mark.read_text().split() == [phase], (p.stdout, p.stderr)
+    assert (p.returncode, p.stderr) == (130, "wallmo: interrupted\n"), (p.returncode, p.stdout, p.stderr)
+    assert "Traceback" not in p.stdout
+    return p
+
+
+#: The phases of a run, in order: SIGINT in each (the first is the command line's own parsing,
+#: the middle ones in the FMUs' code under fmpy's master, the last after the run was written).
+RUN_PHASES = ["parse", "unpack", "instantiate", "initialize", "step", "write", "exit"]
+
+
+@pytest.mark.parametrize("phase", RUN_PHASES)
+def test_ctrl_c_in_every_phase_of_a_run(built, tmp_path, phase):
+    """A 60 s install run (10 s and more under fmpy) interrupted in each phase: nothing in --out
+    looks complete, except after the run was written (its outputs are complete, and kept)."""
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "wallmo.cli", "run", "install", "--ssp", str(built["ssp"]),
-                             "--stop-time", "60", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(delay)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    stdout, stderr = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (proc.returncode, stdout, stderr)
-    assert stderr.strip().splitlines()[-1] == "wallmo: interrupted", stderr
-    for bad in ("Traceback", "Fatal", "fatal", "double free", "corrupted", "Aborted", "Segmentation"):
-        assert bad not in stderr + stdout, stderr
-    assert not (out / "summary.json").exists() and not (out / "results.csv").exists()
+    stop = "0.5" if phase == "exit" else "60"
+    interrupted_at(phase, tmp_path, "run", "install", "--ssp", str(built["ssp"]), "--stop-time", stop,
+                   "--out", str(out))
+    assert (out / "summary.json").exists() == (phase == "exit")
+    if phase != "exit":
+        assert not (out / "results.csv").exists()
+
+
+def test_ctrl_c_while_building(tmp_path):
+    """In the build (run without --ssp builds first): nothing is built or written by then."""
+    interrupted_at("build", tmp_path, "run", "lift", "--stop-time", "0.5", "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("phase", ["instantiate", "initialize", "step"])
+def test_ctrl_c_under_libcosim(built, tmp_path, phase):
+    """libcosim calls the FMUs from its own threads while stepping: the interrupt waits for
+    the step to end."""
+    interrupted_at(phase, tmp_path, "run", "install", "--master", "libcosim", "--ssp", str(built["ssp"]),
+                   "--stop-time", "60", "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+@pytest.mark.parametrize("phase", ["parse", "step"])
+def test_ctrl_c_in_a_compare(built, tmp_path, phase):
+    interrupted_at(phase, tmp_path, "compare", "install", "--ssp", str(built["ssp"]), "--stop-time", "60",
+                   "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out" / "summary.json").exists()
+
+
+def test_ctrl_c_in_a_python_program_that_runs_the_ssp(built, tmp_path):
+    """A Python program calling wallmo.run keeps its own handler: a SIGINT inside an FMU's
+    fmi2Instantiate reaches it as KeyboardInterrupt from wallmo.run, not as a failed FMU."""
+    code = ("import os, sys; from tests.system import sigint_at; sigint_at._arm('instantiate'); import wallmo\n"
+            "try:\n    wallmo.run('install', ssp=sys.argv[1], stop_time=60)\n"
+            "except KeyboardInterrupt:\n    print('KeyboardInterrupt', flush=True)\n"
+            "os._exit(0)\n")
+    mark = tmp_path / "sigint_phase"
+    p = subprocess.run([sys.executable, "-c", code, str(built["ssp"])], cwd=ROOT, capture_output=True,
+                       text=True, env={**os.environ, "WALLMO_SIGINT_MARK": str(mark)}, timeout=600)
+    assert mark.read_text().split() == ["instantiate"]
+    assert (p.returncode, p.stdout, p.stderr) == (0, "KeyboardInterrupt\n", "")

@@ -146,4 +146,4 @@ def main(argv: list[str]) -> int:
 if __name__ == "__main__":
     status = main(sys.argv[1:])
     sys.stdout.flush()
-    os._exit(status)        # no interpreter teardown after pythonfmu ran in-process (see wallmo.cli.script)
+    os._exit(status)        # no interpreter teardown after pythonfmu ran in-process (see wallmo.console.script)

@@ -32,6 +32,7 @@ import numpy as np
 
 from .. import scenarios
 from ..simulation import DTYPE
+from . import interrupts
 from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, finish_run, prepare_run,
                   ssp_with_profile)
 from .ssp import COMPONENTS, bound_values, fmu_variables, rebind_ssp
@@ -91,7 +92,7 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
         run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus)
         if not applies_unchanged(run_ssp, values):
             run_ssp = rebind_ssp(run_ssp, values, Path(tmp) / "run.ssp")
-        with contextlib.redirect_stderr(messages):
+        with contextlib.redirect_stderr(messages), interrupts.deferred():
             _initialise_each(run_ssp, values, Path(tmp), messages)
             try:
                 ex = CosimExecution.from_ssp_file(str(run_ssp), step_size=step_ns)
@@ -131,6 +132,7 @@ def _initialise_each(ssp: Path, values: dict[str, Any], tmp: Path, messages: io.
             md = read_model_description(str(path), validate=False)     # a substitute's own identifier
             fmu = fmi2.FMU2Slave(guid=md.guid, modelIdentifier=md.coSimulation.modelIdentifier,
                             unzipDirectory=extract(str(path), str(tmp / f"init_{model}")), instanceName=comp)
+            interrupts.checkpoint()
             fmu.instantiate(callbacks=callbacks)
             try:
                 fmu.setupExperiment(startTime=0.0)
@@ -177,6 +179,7 @@ def _simulate(ex, observer, n: int, step: float,
     for k in range(n):
         if not ex.step():
             return data, k
+        interrupts.checkpoint()
         row = data[k]
         for (comp, kind), fields in groups.items():
             got = readers[kind](slaves[comp], [ref for _, ref in fields])

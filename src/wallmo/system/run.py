@@ -20,9 +20,7 @@ import io
 import math
 import os
 import shutil
-import signal
 import tempfile
-import threading
 import zipfile
 from dataclasses import dataclass, field
 from decimal import Decimal
@@ -37,7 +35,7 @@ from ..controller import STRATEGY_IDS, strategy_name
 from ..joystick import Profile
 from ..signals import FIELDS, UNITS
 from ..simulation import DTYPE
-from . import substitute
+from . import interrupts, substitute
 from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, plays_builtin_profile, scenario_values
 
 #: Source connector of every result field: (component, variable).
@@ -247,52 +245,6 @@ def fmu_error(e: Exception, stderr: str, stdout: str = "") -> str:
 
 #: Modules whose code runs inside an FMI call of a wallmo FMU: pythonfmu's, the slaves'
 #: (wallmo_plant, ...), their helpers and the bundled core (_wallmo_...).
-_FMU_MODULES = ("pythonfmu", "wallmo_", "_wallmo_")
-#: Retry period of an interrupt that arrived during an FMI call [s].
-_INTERRUPT_RETRY = 0.005
-
-
-def _inside_fmu(frame) -> bool:
-    """Whether ``frame`` or a caller runs FMU code, or fmpy's logger callback (called from C)."""
-    while frame is not None:
-        name = frame.f_globals.get("__name__", "")
-        if name.startswith(_FMU_MODULES) or (name.startswith("fmpy") and
-                                            frame.f_code.co_name == "printLogMessage"):
-            return True
-        frame = frame.f_back
-    return False
-
-
-@contextlib.contextmanager
-def interrupts_outside_fmus():
-    """Ctrl-C (SIGINT) raises KeyboardInterrupt only outside the FMUs' code.
-
-    The slaves run in this interpreter: a KeyboardInterrupt raised inside one
-    would make pythonfmu return fmi2Fatal and later free the slave twice (a
-    crash), and one raised in fmpy's logger callback would be swallowed.  So
-    while FMU code is on the stack the interrupt waits, retried every 5 ms by a
-    SIGALRM timer, until it lands in fmpy's own loop.  Main thread only; other
-    threads keep the handlers they have.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        if _inside_fmu(frame):
-            signal.setitimer(signal.ITIMER_REAL, _INTERRUPT_RETRY)
-            return
-        raise KeyboardInterrupt
-
-    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGALRM)}
-    try:
-        yield
-    finally:
-        signal.setitimer(signal.ITIMER_REAL, 0)
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-
 #: How a run sets up its SSP (:func:`run_fmpy`'s ``setup``): "run" unpacks it for this run
 #: and removes everything after; "worker" keeps the unpacked SSP and FMUs and each embedded
 #: profile's SSP copy for the later runs of this process (a sweep's worker); "legacy" is
@@ -442,14 +394,18 @@ def fmpy_steps(progress: Callable[[int, int], None] | None, n: int, first: str,
     -> value) once all components have made that step.  fmpy's simulate_ssp has no callback and
     keeps its rows to itself until the end, so its module's do_step is wrapped for the duration
     (the one call it makes per component and step): a run that fails part way keeps its steps.
-    Yields a dict whose "component" is the component last stepped."""
-    stepping: dict[str, str] = {}
-    if progress is None and rows is None:
-        yield stepping
-        return
+    Yields a dict whose "component" is the component last stepped.  The wrappers, and one of
+    each FMU's instantiation, are where a deferred Ctrl-C is raised (:mod:`.interrupts`)."""
     import fmpy.ssp.simulation as fmpy_ssp
 
+    stepping: dict[str, str] = {}
     original = fmpy_ssp.do_step
+    original_instantiate = fmpy_ssp.instantiate_fmu
+
+    def instantiate_fmu(*args, **kwargs):
+        interrupts.checkpoint()                 # the SSP was unpacked, or the FMU before came up
+        original_instantiate(*args, **kwargs)
+        interrupts.checkpoint()
     count = [0]
     components = {comp for comp, _ in SOURCES.values()}
     row: dict[str, Any] = {}
@@ -458,6 +414,7 @@ def fmpy_steps(progress: Callable[[int, int], None] | None, n: int, first: str,
     def do_step(component, time, step_size):
         stepping["component"] = component.name
         original(component, time, step_size)
+        interrupts.checkpoint()
         if rows is not None:
             row.update({f"{component.name}.{c.name}": c.value for c in component.connectors
                         if c.kind == "output"})
@@ -469,11 +426,11 @@ def fmpy_steps(progress: Callable[[int, int], None] | None, n: int, first: str,
             count[0] += 1
             progress(count[0], n)
 
-    fmpy_ssp.do_step = do_step
+    fmpy_ssp.do_step, fmpy_ssp.instantiate_fmu = do_step, instantiate_fmu
     try:
         yield stepping
     finally:
-        fmpy_ssp.do_step = original
+        fmpy_ssp.do_step, fmpy_ssp.instantiate_fmu = original, original_instantiate
 
 
 def rows_as_result(rows: list[dict[str, Any]], step: float) -> np.ndarray:
@@ -516,7 +473,7 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
         reuse = unpacked_once() if setup == "worker" and not fmus else contextlib.nullcontext()
         try:
             with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), reuse, \
-                    interrupts_outside_fmus(), fmpy_steps(progress, n, "plant", rows) as stepping:
+                    interrupts.deferred(), fmpy_steps(progress, n, "plant", rows) as stepping:
                 raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
                                    parameter_set=fmpy_parameter_set(values))
         except FMICallException as e:

@@ -20,7 +20,6 @@ installed); :func:`plot_summary` plots path error and time against payload.
 """
 from __future__ import annotations
 
-import contextlib
 import csv
 import hashlib
 import logging
@@ -37,6 +36,7 @@ from typing import Any, Iterable, Sequence
 
 from .. import scenarios
 from ..params import PAYLOAD_RANGE
+from . import interrupts
 from .text import error_line
 
 #: Columns every row has, first in the table; the run's summary keys follow.
@@ -204,29 +204,16 @@ def local_client(n_workers: int | None = None):
     n = n_workers or os.cpu_count() or 1
     # silence_logs: dask's own shutdown races (a heartbeat to a closing scheduler) would print
     # tracebacks after a good sweep; a case's failure is in its row, a dead worker's too
-    with _children_ignore_sigint():
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
-    return Client(cluster)
-
-
-@contextlib.contextmanager
-def _children_ignore_sigint():
-    """Processes started inside ignore SIGINT (an ignored signal stays ignored across exec,
-    and Python keeps it so).  Ctrl-C on a terminal goes to the whole process group: the
-    worker processes would each die with a traceback and leave semaphores behind, while
-    the client, which the interrupt reaches, closes them cleanly.  Main thread only."""
-    import signal
-    import threading
-
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    cluster = None
     try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, old)
+        with interrupts.children_ignore_sigint():
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
+        return Client(cluster)
+    except BaseException:               # Ctrl-C while the workers started: they end too
+        if cluster is not None:
+            cluster.close()
+        raise
 
 
 def connect(scheduler: str | None = None, n_workers: int | None = None):

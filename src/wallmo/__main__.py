@@ -1,0 +1,4 @@
+"""``python -m wallmo``: the ``wallmo`` command."""
+from wallmo.console import script
+
+script()
