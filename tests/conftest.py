@@ -10,13 +10,16 @@ from wallmo.system import fmu_build
 
 
 @pytest.fixture(scope="session")
-def built(tmp_path_factory) -> dict[str, Path]:
-    """{model name or 'ssp': path} of a complete build, made once per session.
+def built(tmp_path_factory, worker_id) -> dict[str, Path]:
+    """{model name or 'ssp': path} of a complete build, made once per test run: the xdist
+    workers share one folder (the build locks it, so the first one builds and the others
+    find it up to date).
 
     Set WALLMO_FMU_BUILD to a folder to build there (and reuse it across runs);
     by default a fresh temporary folder is used.
     """
-    out = os.environ.get("WALLMO_FMU_BUILD") or tmp_path_factory.mktemp("fmu_build")
+    shared = tmp_path_factory.getbasetemp() if worker_id == "master" else tmp_path_factory.getbasetemp().parent
+    out = os.environ.get("WALLMO_FMU_BUILD") or shared / "fmu_build"
     return fmu_build.build_all(out, sync_sources=False)
 
 

@@ -23,9 +23,9 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from . import scenarios
-from .console import INTERRUPTED, INTERRUPTED_LINE
 from .controller import STRATEGY_IDS
 from .params import PAYLOAD_RANGE
+from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
 from .system.text import table_cell
 
 #: Summary rows shown, with their labels.
@@ -571,6 +571,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from .console import script
-
-    script()
+    sys.exit("wallmo: run the command as `wallmo` or `python -m wallmo`")

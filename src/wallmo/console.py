@@ -10,11 +10,6 @@ import contextlib
 import os
 import sys
 
-#: The exit status of a command ended by Ctrl-C (128 + SIGINT, as a shell reports it).
-INTERRUPTED = 130
-INTERRUPTED_LINE = "wallmo: interrupted"
-
-
 def script() -> None:
     """Run :func:`wallmo.cli.main`, then exit without interpreter teardown.
 
@@ -24,6 +19,7 @@ def script() -> None:
     interrupt at any moment, the end included, gives one line and status 130.
     """
     from .system import interrupts
+    from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
 
     interrupts.install()
     try:

@@ -15,7 +15,7 @@ STROKES = {c.id for c in CASES if isinstance(c, RunCase) and c.study_case is not
 
 
 def accept(out, *args, env=None):
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "accept", "--out", str(out), *map(str, args)],
+    p = subprocess.run([sys.executable, "-m", "wallmo", "accept", "--out", str(out), *map(str, args)],
                        capture_output=True, text=True, timeout=1800, env=env)
     outcomes = {o.case: o for o in read_junit(out / "junit.xml")} if (out / "junit.xml").is_file() else {}
     return p, outcomes
@@ -87,3 +87,32 @@ def test_every_case_for_our_strategies(built, tmp_path, strategy):
     else:
         assert p.returncode == 1 and failed <= STROKES and len(failed) >= 20
         assert all("path error" in got[c].message for c in failed)
+
+
+def test_ctrl_c_while_accept_starts(built, tmp_path):
+    from tests.system.test_cli_errors import interrupted_at
+
+    interrupted_at("parse", tmp_path, "accept", "--ssp", str(built["ssp"]), "--out", str(tmp_path / "out"))
+    assert not (tmp_path / "out" / "summary.md").exists()
+
+
+def test_ctrl_c_while_the_cases_run(built, tmp_path):
+    """Ctrl-C on a terminal (the whole process group) once the suite has started its first case:
+    the suite's pytest never sees it (no second report), wallmo ends it: one line, status 130,
+    no summary."""
+    import signal
+
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "wallmo", "accept", "--ssp", str(built["ssp"]), "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True,
+                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    seen = ""
+    while "test_acceptance.py" not in seen:         # pytest names the file as its first case starts
+        c = p.stdout.read(1)
+        assert c, (seen, p.stderr.read())
+        seen += c
+    os.killpg(p.pid, signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=300)
+    assert (p.returncode, stderr) == (130, "wallmo: interrupted\n"), (seen + stdout, stderr)
+    assert "KeyboardInterrupt" not in seen + stdout
+    assert not (out / "summary.md").exists()

@@ -82,7 +82,7 @@ def test_errors_are_one_line(built):
 
 
 def test_command_line_writes_what_the_api_returns(built, lift, tmp_path):
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", "lift", "--strategy", "robust", "--payload",
+    p = subprocess.run([sys.executable, "-m", "wallmo", "run", "lift", "--strategy", "robust", "--payload",
                         "130", "--ssp", str(built["ssp"]), "--out", str(tmp_path)], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     csv = read_csv(tmp_path / "results.csv")

@@ -9,7 +9,7 @@ from wallmo.system.run import read_csv
 
 
 def wallmo(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "wallmo.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "wallmo", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=300)
 
 

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[2]
 
 
 def wallmo(*args, cwd=None, timeout=300):
-    return subprocess.run([sys.executable, "-m", "wallmo.cli", *args], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "wallmo", *args], capture_output=True,
                           text=True, cwd=cwd, timeout=timeout)
 
 
@@ -202,10 +202,12 @@ RUN_PHASES = ["parse", "unpack", "instantiate", "initialize", "step", "write", "
 
 @pytest.mark.parametrize("phase", RUN_PHASES)
 def test_ctrl_c_in_every_phase_of_a_run(built, tmp_path, phase):
-    """A 60 s install run (10 s and more under fmpy) interrupted in each phase: nothing in --out
-    looks complete, except after the run was written (its outputs are complete, and kept)."""
+    """An install run interrupted in each phase: nothing in --out looks complete, except after the
+    run was written (its outputs are complete, and kept).  Up to the step it is a 60 s run (10 s
+    and more under fmpy, so the signal cannot come after its end); the phases after the run
+    come after a short one."""
     out = tmp_path / "out"
-    stop = "0.5" if phase == "exit" else "60"
+    stop = "0.5" if phase in ("write", "exit") else "60"
     interrupted_at(phase, tmp_path, "run", "install", "--ssp", str(built["ssp"]), "--stop-time", stop,
                    "--out", str(out))
     assert (out / "summary.json").exists() == (phase == "exit")

@@ -99,7 +99,7 @@ def test_bad_value_is_one_line(built, tmp_path, args, status, text):
         extra += ["--ssp", str(built["ssp"])]
     if command in ("run", "compare", "sweep", "study") and "--out" not in args:
         extra += ["--out", str(tmp_path / "out")]
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", *args, *extra], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-m", "wallmo", *args, *extra], capture_output=True, text=True,
                        timeout=300, cwd=tmp_path)
     assert p.returncode == status, (p.returncode, p.stdout, p.stderr)
     assert "Traceback" not in p.stderr + p.stdout

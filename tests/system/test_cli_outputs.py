@@ -108,7 +108,7 @@ def test_summary_json_is_strict_json_and_says_what_produced_it(built, tmp_path):
 @pytest.mark.parametrize("umask, mode", [(0o022, 0o644), (0o027, 0o640)])
 def test_output_files_follow_the_umask(built, tmp_path, umask, mode):
     out = tmp_path / "o"
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", "lift", "--stop-time", "0.01",
+    p = subprocess.run([sys.executable, "-m", "wallmo", "run", "lift", "--stop-time", "0.01",
                         "--ssp", str(built["ssp"]), "--out", str(out)], capture_output=True, text=True,
                        timeout=300, preexec_fn=lambda: os.umask(umask))
     assert p.returncode == 0, p.stderr
@@ -237,7 +237,7 @@ def on_terminal(args) -> tuple[int, str]:
 
 def test_progress_bar_on_a_terminal_only(built, tmp_path):
     """A bar on a terminal's stderr; nothing extra when stderr is a pipe."""
-    args = [sys.executable, "-m", "wallmo.cli", "run", "lift", "--ssp", str(built["ssp"]), "--out", str(tmp_path)]
+    args = [sys.executable, "-m", "wallmo", "run", "lift", "--ssp", str(built["ssp"]), "--out", str(tmp_path)]
     piped = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert piped.returncode == 0 and piped.stderr == ""
     status, text = on_terminal(args)
@@ -248,7 +248,7 @@ def test_progress_bar_on_a_terminal_only(built, tmp_path):
 @pytest.mark.parametrize("command", [["run", "lift"], ["compare", "lift", "--stop-time", "0.01"]])
 def test_closed_stdout_stops_the_printing_not_the_run(built, tmp_path, command):
     """`wallmo run | head -1`: no "Broken pipe", the outputs written, the run's own status."""
-    p = subprocess.Popen([sys.executable, "-m", "wallmo.cli", *command, "--ssp", str(built["ssp"]),
+    p = subprocess.Popen([sys.executable, "-m", "wallmo", *command, "--ssp", str(built["ssp"]),
                           "--out", str(tmp_path)], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     p.stdout.close()                                # the reader is gone before the first line
     stderr = p.stderr.read().decode()

@@ -9,7 +9,7 @@ import pytest
 
 
 def run(ssp, out, *args):
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", *args, "--ssp", str(ssp), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "wallmo", "run", *args, "--ssp", str(ssp), "--out", str(out)],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr
     return out

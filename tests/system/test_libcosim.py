@@ -81,7 +81,7 @@ def test_libcosim_refuses_a_step_that_is_not_whole_nanoseconds(built):
 
 
 def test_cli_run_with_master_libcosim(built, tmp_path):
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", "lift", "--master", "libcosim", "--ssp",
+    p = subprocess.run([sys.executable, "-m", "wallmo", "run", "lift", "--master", "libcosim", "--ssp",
                         str(built["ssp"]), "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "libcosim master" in p.stdout
@@ -97,7 +97,7 @@ def test_cli_run_with_master_libcosim(built, tmp_path):
 
 
 def test_an_fmu_error_under_libcosim_is_one_line(built, tmp_path):
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "run", "lift", "--master", "libcosim", "--payload",
+    p = subprocess.run([sys.executable, "-m", "wallmo", "run", "lift", "--master", "libcosim", "--payload",
                         "200", "--ssp", str(built["ssp"]), "--out", str(tmp_path)], capture_output=True, text=True,
                        timeout=300)
     assert p.returncode == 1 and "Traceback" not in p.stderr

@@ -34,7 +34,7 @@ def test_a_missing_dependency_is_one_line_and_leaves_no_folder(tmp_path, built):
     out = tmp_path / "docs"
     import wallmo
     path = f"{fake}{os.pathsep}{Path(wallmo.__file__).parents[1]}"       # this wallmo, without scipy
-    p = subprocess.run([sys.executable, "-m", "wallmo.cli", "study", "--ssp", str(built["ssp"]), "--out", str(out)],
+    p = subprocess.run([sys.executable, "-m", "wallmo", "study", "--ssp", str(built["ssp"]), "--out", str(out)],
                        capture_output=True, text=True, timeout=300, env={"PYTHONPATH": path, "PATH": "/usr/bin"})
     assert p.returncode == 1 and "Traceback" not in p.stderr, p.stderr
     assert p.stderr.strip().splitlines() == [

@@ -17,7 +17,7 @@ MASTERS = ["fmpy", "libcosim"]
 
 
 def wallmo_cli(*args):
-    return subprocess.run([sys.executable, "-m", "wallmo.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "wallmo", *map(str, args)], capture_output=True, text=True,
                           timeout=600)
 
 

@@ -65,7 +65,7 @@ def test_small_sweep_on_a_local_cluster(built, tmp_path):
 
 
 def wallmo_cli(*args, env=None):
-    return subprocess.run([sys.executable, "-m", "wallmo.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "wallmo", *args], capture_output=True, text=True,
                           timeout=300, env={**os.environ, **(env or {})})
 
 
@@ -134,7 +134,7 @@ def test_parquet_table_has_typed_columns(tmp_path):
 def test_sweep_progress_bar_starts_at_zero_on_a_terminal(built, tmp_path):
     from tests.system.test_cli_outputs import on_terminal
 
-    status, text = on_terminal([sys.executable, "-m", "wallmo.cli", "sweep", "--ssp", str(built["ssp"]),
+    status, text = on_terminal([sys.executable, "-m", "wallmo", "sweep", "--ssp", str(built["ssp"]),
                                 "--out", str(tmp_path), "--workers", "1", "--strategy", "nominal",
                                 "--payload", "60", "90"])
     assert status == 0, text
@@ -146,19 +146,26 @@ def test_sweep_progress_bar_starts_at_zero_on_a_terminal(built, tmp_path):
 
 def test_ctrl_c_ends_a_sweep_cleanly(built, tmp_path):
     """Ctrl-C on a terminal signals the whole process group, the worker processes too: one line,
-    status 130, no traceback of a worker, no leaked semaphore."""
+    status 130, no traceback of a worker, no leaked semaphore.  The signal comes once the sweep
+    says its cases are on the cluster (90 cases: minutes of work, so it is still running)."""
     import signal
-    import time
 
-    p = subprocess.Popen([sys.executable, "-m", "wallmo.cli", "sweep", "--ssp", str(built["ssp"]),
-                          "--out", str(tmp_path), "--workers", "2", "--payloads", "200"],
+    p = subprocess.Popen([sys.executable, "-m", "wallmo", "sweep", "--ssp", str(built["ssp"]),
+                          "--out", str(tmp_path), "--workers", "2", "--payloads", "30"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    # 600 cases, so that the sweep still runs when the signal comes (36 took under 3 s)
-    assert p.stdout.readline().startswith("sweep: 600 cases")     # the cluster is up
-    time.sleep(3)
-    assert p.poll() is None
+    assert p.stdout.readline().startswith("sweep: 90 cases")     # the cluster is up, the cases sent
     os.killpg(p.pid, signal.SIGINT)
-    stdout, stderr = p.communicate(timeout=120)
+    stdout, stderr = p.communicate(timeout=300)
     assert p.returncode == 130, (stdout, stderr)
     assert stderr == "wallmo: interrupted\n", stderr
+    assert not (tmp_path / "sweep.csv").exists()
+
+
+def test_ctrl_c_while_the_sweep_starts_its_workers(built, tmp_path):
+    """SIGINT while the LocalCluster starts (its workers must not see it): the workers are
+    ended, one line, status 130."""
+    from tests.system.test_cli_errors import interrupted_at
+
+    interrupted_at("sweep-start", tmp_path, "sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path),
+                   "--workers", "2", "--payloads", "2", "--strategy", "nominal")
     assert not (tmp_path / "sweep.csv").exists()

@@ -6,6 +6,7 @@ Read from the sources (ast), so a lazy import inside a function counts as much a
 from __future__ import annotations
 
 import ast
+import subprocess
 import sys
 from pathlib import Path
 
@@ -33,13 +34,17 @@ def modules(folder: Path = PACKAGE) -> dict[str, ast.Module]:
 
 #: The Python API on the system assembly: wallmo.run/compare/check_fmu and ``wallmo accept``.
 API_MODULES = ("api.py", "acceptance/")
-#: The one import up the layers: the package's __init__ re-exports the API lazily (on first
-#: attribute access), so importing wallmo loads neither the system layer nor fmpy.
-LAZY_REEXPORTS = {"__init__.py": {"wallmo.api"}}
+
+
+#: The console command's entry point, above the command line it runs: it takes Ctrl-C before
+#: importing anything else (docs/interrupts.md).
+ENTRY_MODULES = ("console.py", "__main__.py")
 
 
 def layer(rel: str) -> str:
-    """'cli', 'api', 'system' or 'core' for a file of the package."""
+    """'entry', 'cli', 'api', 'system' or 'core' for a file of the package."""
+    if rel in ENTRY_MODULES:
+        return "entry"
     if rel == "cli.py":
         return "cli"
     if rel.startswith(API_MODULES):
@@ -68,19 +73,32 @@ def layer_of_import(name: str) -> str | None:
         return None
     if parts[1] in ("api", "acceptance"):
         return "api"
+    if f"{parts[1]}.py" in ENTRY_MODULES:
+        return "entry"
     return "cli" if parts[1] == "cli" else "system" if parts[1] == "system" else "core"
 
 
-ORDER = {"core": 0, "system": 1, "api": 2, "cli": 3}
+ORDER = {"core": 0, "system": 1, "api": 2, "cli": 3, "entry": 4}
 
 
 @pytest.mark.parametrize("rel", sorted(modules()))
 def test_imports_run_down_the_layers(rel):
     tree = modules()[rel]
     up = sorted(n for n in imported(rel, tree)
-                if (lay := layer_of_import(n)) is not None and ORDER[lay] > ORDER[layer(rel)]
-                and n not in LAZY_REEXPORTS.get(rel, ()))
+                if (lay := layer_of_import(n)) is not None and ORDER[lay] > ORDER[layer(rel)])
     assert not up, f"{rel} ({layer(rel)}) imports {up} from a layer above it"
+
+
+def test_the_package_imports_nothing_until_a_name_is_used():
+    """The one import up the layers: ``wallmo.run`` and the rest of :data:`wallmo.EXPORTS` come
+    from the core or the API on first use, so that ``import wallmo`` (and the console command's
+    entry point, before it takes Ctrl-C) loads neither numpy nor fmpy."""
+    import wallmo
+
+    assert {layer_of_import(f"wallmo.{m}") for m in wallmo.EXPORTS.values()} == {"core", "api"}
+    code = "import sys, wallmo, wallmo.console; print(sorted({'numpy', 'fmpy', 'wallmo.api'} & set(sys.modules)))"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert (p.returncode, p.stdout, p.stderr) == (0, "[]\n", "")
 
 
 @pytest.mark.parametrize("rel", sorted(r for r in modules() if layer(r) == "core"))

@@ -23,7 +23,12 @@ import signal
 import threading
 from collections.abc import Iterator
 
-#: The process's interrupt state, changed on the main thread only: how many fmu_calls blocks
+#: The exit status of a command ended by Ctrl-C (128 + SIGINT, as a shell reports it), and
+#: the one line it prints.
+INTERRUPTED = 130
+INTERRUPTED_LINE = "wallmo: interrupted"
+
+#: The process's interrupt state, changed on the main thread only: how many deferred blocks
 #: are open, whether an interrupt waits, and the handler it is handed to.
 _state: dict = {"depth": 0, "pending": False, "handler": signal.default_int_handler}
 

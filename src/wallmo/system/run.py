@@ -557,11 +557,12 @@ def output_folder_problem(out: str | os.PathLike) -> str | None:
     return None
 
 
-def publish_outputs(out: str | os.PathLike, write, stale: Sequence[str] = ()) -> list[Path]:
+def publish_outputs(out: str | os.PathLike, write, stale: Sequence[str] = (),
+                    marker: str = COMPLETE_MARKER) -> list[Path]:
     """Write a run's outputs so that an interrupted run leaves nothing that looks complete.
 
     ``write(folder)`` writes the files into a private staging folder inside ``out``
-    and returns their paths.  Then the old COMPLETE_MARKER is removed, and with it
+    and returns their paths.  Then the old ``marker`` file is removed, and with it
     every file in ``out`` that matches a glob pattern of ``stale`` (an earlier run's
     outputs) and that this run does not write; every file is renamed into ``out``
     (each rename is atomic: no file is ever seen half written) and the marker comes
@@ -574,9 +575,9 @@ def publish_outputs(out: str | os.PathLike, write, stale: Sequence[str] = ()) ->
     stage = Path(tempfile.mkdtemp(prefix=".wallmo-partial-", dir=out))
     try:
         staged = [Path(p) for p in write(stage)]
-        staged.sort(key=lambda p: p.name == COMPLETE_MARKER)
+        staged.sort(key=lambda p: p.name == marker)
         with contextlib.suppress(FileNotFoundError):
-            (out / COMPLETE_MARKER).unlink()
+            (out / marker).unlink()
         mine = {str(p.relative_to(stage)) for p in staged}
         for pattern in stale:
             for old in out.glob(pattern):

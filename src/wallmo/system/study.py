@@ -32,7 +32,7 @@ from ..primitives import LIFT
 from ..scenarios import LIFT_Q0
 from ..study_cases import (BOUND_PAYLOADS, BOUND_SPEED, LIFT_WINDOW, PAYLOADS, SPEEDS, STEP_CASES, STEPS,
                           StudyCase, cases)
-from .run import run_fmpy
+from .run import publish_outputs, run_fmpy
 from .text import table_cell
 
 STRATEGY_NAMES = tuple(STRATEGY_IDS)
@@ -682,11 +682,15 @@ def _report_figures(figures, steps=None) -> list[str]:
     return out
 
 
+#: The study's report, written last: a folder without it holds no finished study.
+STUDY_MARKER = "results.md"
+
+
 def run_all(ssp, out_dir, progress: Callable[[str], None] | None = None) -> list[Path]:
-    """Run everything and write <out_dir>/results.md, <out_dir>/results/*.png and study.csv."""
+    """Run everything, then write <out_dir>/results.md, <out_dir>/results/*.png and study.csv
+    (:func:`~.run.publish_outputs`: results.md last; an interrupted or failed study leaves
+    the old ones or no results.md, never a mix)."""
     t0 = time.time()
-    out_dir = Path(out_dir)
-    fig_dir = out_dir / "results"
     rows, results, bounds = run_study(ssp, progress=progress)
     if progress:
         progress("robustness grid (core simulation)")
@@ -695,26 +699,31 @@ def run_all(ssp, out_dir, progress: Callable[[str], None] | None = None) -> list
         progress("install at full stick speed")
     install = install_full_speed(ssp)
     effort = {m: effort_use(results[(f"lift+{SPEEDS['lift'][-1]:g}", m, "robust")], m) for m in PAYLOADS}
-    fig_dir.mkdir(parents=True, exist_ok=True)        # only now: a failed study leaves no folder
     if progress:
         progress("communication steps (core simulation)")
     steps = step_table()
-    figures = write_plots(results, fig_dir)
-    csv_path = fig_dir / "study.csv"
-    with open(csv_path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
-        w.writeheader()
-        w.writerows(rows)
-    md = out_dir / "results.md"
     scenario_lift = lift_scenario(ssp)
     bound_rows = lift_bound_rows(ssp, rows)
     if progress:
         progress("install with an operator in the loop")
     operator_rows, operator_results = operator_install(ssp)
-    operator_figures = write_operator_plots(operator_results, fig_dir)
     if progress:
         progress("drive setpoint modes")
     modes = setpoint_modes(ssp, rows, grid)
-    md.write_text(report(rows, results, bounds, grid, install, effort, figures, time.time() - t0,
-                         scenario_lift, bound_rows, operator_rows, operator_figures, steps, modes))
-    return [md, csv_path, *figures, *operator_figures]
+
+    def write(folder: Path) -> list[Path]:
+        fig_dir = folder / "results"
+        fig_dir.mkdir(parents=True, exist_ok=True)
+        figures = write_plots(results, fig_dir)
+        csv_path = fig_dir / "study.csv"
+        with open(csv_path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+            w.writeheader()
+            w.writerows(rows)
+        operator_figures = write_operator_plots(operator_results, fig_dir)
+        md = folder / STUDY_MARKER
+        md.write_text(report(rows, results, bounds, grid, install, effort, figures, time.time() - t0,
+                             scenario_lift, bound_rows, operator_rows, operator_figures, steps, modes))
+        return [md, csv_path, *figures, *operator_figures]
+
+    return publish_outputs(Path(out_dir), write, marker=STUDY_MARKER)

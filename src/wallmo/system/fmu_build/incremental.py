@@ -8,11 +8,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 import tempfile
 import uuid
 from pathlib import Path
+
+from filelock import FileLock
 
 from .. import fmi_status
 from ..ssp import check_ssp, read_zip, write_zip
@@ -25,6 +28,7 @@ from .ssd import pack_ssp, ssp_sources, sync_ssp_sources
 
 SSP_NAME = "WallMo.ssp"
 STATE_FILE = ".wallmo_build.json"
+LOCK_FILE = ".wallmo_build.lock"
 
 
 def build_code() -> list[bytes]:
@@ -44,7 +48,10 @@ def _load_state(out_dir: Path) -> dict:
 
 
 def _save_state(out_dir: Path, state: dict) -> None:
-    (out_dir / STATE_FILE).write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+    """Written to a temporary file and renamed: an interrupted build leaves the old state."""
+    tmp = out_dir / (STATE_FILE + ".tmp")
+    tmp.write_text(json.dumps(state, indent=1, sort_keys=True) + "\n")
+    os.replace(tmp, out_dir / STATE_FILE)
 
 
 def _up_to_date(state: dict, path: Path, inputs: str) -> bool:
@@ -134,6 +141,11 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
     if not out_dir.is_absolute():
         out_dir = ROOT / out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
+    with FileLock(out_dir / LOCK_FILE):     # another process building into the same folder waits
+        return _build_all(out_dir, force, sync_sources)
+
+
+def _build_all(out_dir: Path, force: bool, sync_sources: bool) -> dict[str, Path]:
     state = _load_state(out_dir)
     paths = {model: build_fmu(model, out_dir, force, _state=state) for model in SLAVES}
     sources = ssp_sources()
