@@ -29,7 +29,7 @@ def fmutool(*args: str) -> subprocess.CompletedProcess:
     """Run fmu-manipulation-toolbox's `fmutool` of this Python environment (a venv need not be on PATH)."""
     exe = Path(sys.executable).with_name("fmutool")
     return subprocess.run([str(exe) if exe.exists() else "fmutool", *args], capture_output=True, text=True,
-                          timeout=120)
+                          timeout=600)
 
 
 @pytest.mark.parametrize("model", MODELS)

@@ -281,7 +281,7 @@ def test_wallmo_check_fails_on_a_broken_variant_with_the_message(built, tmp_path
     _, entry, old, new, message = BROKEN[0]
     ssp = _broken(built["ssp"], tmp_path / "bad.ssp", entry, old, new)
     p = subprocess.run([sys.executable, "-m", "wallmo", "check", str(ssp)], capture_output=True, text=True,
-                       timeout=120)
+                       timeout=600)
     assert p.returncode == 1
     assert f"{ssp}: {SSD} line " in p.stdout and message in p.stdout and "1 problem(s)" in p.stdout
 

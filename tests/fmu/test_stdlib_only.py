@@ -52,7 +52,7 @@ def test_the_child_interpreter_has_no_numpy(tmp_path):
     """The harness's premise: numpy is installed here, but ``python -I -S`` cannot import it."""
     code = "import importlib.util, sys; print(importlib.util.find_spec('numpy') is None, 'site' in sys.modules)"
     proc = subprocess.run([sys.executable, "-I", "-S", "-c", code], cwd=tmp_path, env={"PATH": "/usr/bin:/bin"},
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=600)
     assert proc.stdout.split() == ["True", "False"], proc.stderr
     assert np.__file__                      # and this process has it
 

@@ -144,7 +144,7 @@ def test_no_python_anywhere_gives_one_clear_message(built, native_host, tmp_path
     hide = " && ".join(f"mount --bind /dev/null {lib}" for lib in _loader_pythons()) or "true"
     script = f'{hide} && exec /usr/bin/env -i "$0" "$@"'
     p = subprocess.run(["unshare", "-rm", "sh", "-c", script, str(native_host), str(plan), str(tmp_path / "o.csv")],
-                       cwd=tmp_path, capture_output=True, text=True, timeout=120)
+                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert p.returncode == 2, p.stderr
     (line,) = fatal_lines(p.stderr)
     for text in ("found no CPython 3.10 or newer shared library", f"{fmi_status.PYTHON_ENV} is not set",

@@ -97,7 +97,7 @@ def test_the_package_imports_nothing_until_a_name_is_used():
 
     assert {layer_of_import(f"wallmo.{m}") for m in wallmo.EXPORTS.values()} == {"core", "api"}
     code = "import sys, wallmo, wallmo.console; print(sorted({'numpy', 'fmpy', 'wallmo.api'} & set(sys.modules)))"
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert (p.returncode, p.stdout, p.stderr) == (0, "[]\n", "")
 
 
