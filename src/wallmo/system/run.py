@@ -243,8 +243,6 @@ def fmu_error(e: Exception, stderr: str, stdout: str = "") -> str:
     return f"{lines[-1]} ({e})" if lines else str(e)
 
 
-#: Modules whose code runs inside an FMI call of a wallmo FMU: pythonfmu's, the slaves'
-#: (wallmo_plant, ...), their helpers and the bundled core (_wallmo_...).
 #: How a run sets up its SSP (:func:`run_fmpy`'s ``setup``): "run" unpacks it for this run
 #: and removes everything after; "worker" keeps the unpacked SSP and FMUs and each embedded
 #: profile's SSP copy for the later runs of this process (a sweep's worker); "legacy" is
