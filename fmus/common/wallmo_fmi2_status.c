@@ -444,6 +444,12 @@ typedef struct {
     char **categories;
     int errorLogged; /* an error or fatal message during the current call */
     Machine m;       /* the FMI state machine (see its section below) */
+    /* The FMU states this instance handed out and the master has not freed (Saved *, see
+       "An FMU state as the master sees it"): a pointer the master passes is used only if it is
+       one of them, so a wrong one (the state itself where its address is due, another
+       instance's, a freed one) is refused before it is read. */
+    void **live;
+    size_t nLive, capLive;
 } Instance;
 
 static int category_on(const Instance *s, fmi2String category)
@@ -759,31 +765,79 @@ static int continues(const Instance *s, fmi2Real t)
 
 /* An FMU state as the master sees it: pythonfmu's state with the state machine's state and
    time when it was taken, so that fmi2SetFMUstate restores them too. */
-#define SAVED_MAGIC 0x574d5354u /* "WMST" */
 typedef struct {
-    uint32_t magic; /* SAVED_MAGIC while alive, 0 after fmi2FreeFMUstate */
     MachineState state;
     fmi2Real time;
     fmi2FMUstate inner;
 } Saved;
 
+/* The index of ``state`` among the instance's live FMU states, or nLive if it is none.  Only
+   the pointer values are compared: nothing is read through a pointer the master passes
+   before it is found here. */
+static size_t live_index(const Instance *s, const void *state)
+{
+    size_t i = 0;
+    while (i < s->nLive && s->live[i] != state)
+        i++;
+    return i;
+}
+
+/* w added to the live states: 0, or -1 (logged) if out of memory. */
+static int live_add(Instance *s, const char *function, Saved *w)
+{
+    if (s->nLive == s->capLive) {
+        size_t cap = s->capLive ? 2 * s->capLive : 8;
+        void **grown = realloc(s->live, cap * sizeof *grown);
+        if (!grown) {
+            front_log(s, fmi2Error, "%s: out of memory", function);
+            return -1;
+        }
+        s->live = grown;
+        s->capLive = cap;
+    }
+    s->live[s->nLive++] = w;
+    return 0;
+}
+
+static void live_remove(Instance *s, const Saved *w)
+{
+    size_t i = live_index(s, w);
+    if (i < s->nLive)
+        s->live[i] = s->live[--s->nLive]; /* the order does not matter */
+}
+
+/* ``state`` as one of this instance's live FMU states; NULL (logged) if it is not one. */
 static Saved *saved_state(const Instance *s, const char *function, fmi2FMUstate state)
 {
-    Saved *w = (Saved *)state;
     if (null_argument(s, function, "FMUstate", state))
         return NULL;
-    if (w->magic != SAVED_MAGIC) {
-        front_log(s, fmi2Error, "%s: FMUstate is not a live FMU state of %s", function, MODEL_NAME);
+    if (live_index(s, state) == s->nLive) {
+        front_log(s, fmi2Error, "%s: FMUstate %p is not a live FMU state of this instance of %s (not "
+                  "handed out by its fmi2GetFMUstate or fmi2DeSerializeFMUstate, or freed already; "
+                  "fmi2FreeFMUstate takes the FMUstate's address)", function, state, MODEL_NAME);
         return NULL;
     }
-    return w;
+    return (Saved *)state;
+}
+
+/* Whether ``address`` (where a function that takes an fmi2FMUstate* is to read and write the
+   master's FMU state) is one of the instance's live FMU states itself, i.e. the master passed
+   the state where its address is due (logged: reading it as the address would read the state's
+   contents as a pointer). */
+static int state_for_address(const Instance *s, const char *function, const fmi2FMUstate *address)
+{
+    if (live_index(s, address) == s->nLive)
+        return 0;
+    front_log(s, fmi2Error, "%s: got the FMU state %p itself where the address of the master's "
+              "fmi2FMUstate variable is due (call %s(c, &state))", function, (const void *)address, function);
+    return 1;
 }
 
 /* The FMU state *state names for ``function`` to fill: the master's (*state from an earlier
    call, to overwrite) or a new one (*made set); NULL (logged) if neither. */
 static Saved *state_to_fill(const Instance *s, const char *function, fmi2FMUstate *state, int *made)
 {
-    if (null_argument(s, function, "FMUstate", state))
+    if (null_argument(s, function, "FMUstate", state) || state_for_address(s, function, state))
         return NULL;
     *made = !*state;
     if (!*made)
@@ -795,16 +849,21 @@ static Saved *state_to_fill(const Instance *s, const char *function, fmi2FMUstat
 }
 
 /* After pythonfmu filled w->inner with ``status``: hand w to the master as *state, holding the
-   machine's ``state`` and ``time``, or drop a new one that pythonfmu did not fill. */
-static fmi2Status filled(Saved *w, int made, fmi2Status status, MachineState state, fmi2Real time,
-                         fmi2FMUstate *out)
+   machine's ``state`` and ``time`` (a new one joins the live states), or drop a new one that
+   pythonfmu did not fill. */
+static fmi2Status filled(Instance *s, const char *function, Saved *w, int made, fmi2Status status,
+                         MachineState state, fmi2Real time, fmi2FMUstate *out)
 {
     if (status > fmi2Warning) {
         if (made)
             free(w);
         return status;
     }
-    w->magic = SAVED_MAGIC;
+    if (made && live_add(s, function, w) != 0) {
+        inner.fmi2FreeFMUstate(s->c, &w->inner);
+        free(w);
+        return fmi2Error;
+    }
     w->state = state;
     w->time = time;
     *out = w;
@@ -957,10 +1016,20 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     Instance *s = (Instance *)c;
     if (!s)
         return;
-    if (s->m.state == StateFatal) /* the standard allows no call after fmi2Fatal: leak, never crash */
+    int fatal = s->m.state == StateFatal;
+    if (fatal) /* the standard allows no call after fmi2Fatal: leak, never crash */
         front_log(s, fmi2Warning, "fmi2FreeInstance in state fatal: only the FMI front end is freed "
                   "(pythonfmu can free the slave's Python objects a second time after fmi2Fatal)");
-    else
+    /* FMU states the master did not free end with their instance (pythonfmu's part while the
+       instance still exists, except after fmi2Fatal) */
+    for (size_t i = 0; i < s->nLive; i++) {
+        Saved *w = (Saved *)s->live[i];
+        if (!fatal)
+            inner.fmi2FreeFMUstate(s->c, &w->inner);
+        free(w);
+    }
+    free(s->live);
+    if (!fatal)
         inner.fmi2FreeInstance(s->c);
     machine_end(s);
     free_categories(s);
@@ -1096,7 +1165,8 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state)
     Saved *w = state_to_fill(s, "fmi2GetFMUstate", state, &made);
     if (!w)
         return fmi2Error;
-    return filled(w, made, CALL_INNER(fmi2GetFMUstate, &w->inner), s->m.state, s->m.time, state);
+    return filled(s, "fmi2GetFMUstate", w, made, CALL_INNER(fmi2GetFMUstate, &w->inner), s->m.state,
+                  s->m.time, state);
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
@@ -1116,7 +1186,8 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state)
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
 {
     ENTER(fmi2FreeFMUstate)
-    if (null_argument(s, "fmi2FreeFMUstate", "FMUstate", state))
+    if (null_argument(s, "fmi2FreeFMUstate", "FMUstate", state)
+        || state_for_address(s, "fmi2FreeFMUstate", state))
         return fmi2Error;
     if (!*state)
         return fmi2OK; /* nothing to free */
@@ -1124,7 +1195,7 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state)
     if (!w)
         return fmi2Error;
     fmi2Status status = CALL_INNER(fmi2FreeFMUstate, &w->inner);
-    w->magic = 0;
+    live_remove(s, w);
     free(w);
     *state = NULL;
     return status;
@@ -1181,7 +1252,7 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serial
         return fmi2Error;
     fmi2Status status = CALL_INNER(fmi2DeSerializeFMUstate, serializedState + SERIAL_HEADER,
                                    size - SERIAL_HEADER, &w->inner);
-    return filled(w, made, status, saved, time, state);
+    return filled(s, "fmi2DeSerializeFMUstate", w, made, status, saved, time, state);
 }
 
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[],

@@ -9,6 +9,10 @@
        var TYPE VR            the variable the getters of TYPE use (R, I, B, S)
        input TYPE VR          the variable the setters of TYPE use (an input)
        case STATE FUNCTION    STATE: instantiated init step terminated error fatal
+       misuse FUNCTION HOW    an FMU-state FUNCTION given a pointer the FMU did not hand out
+                              to this instance: HOW is "itself" (the state where its address is
+                              due), "never" (a block of garbage never handed out) or "other"
+                              (a live state of another instance of the same FMU)
 
    For each case the host dlopens binaries/linux64/<MODEL_IDENTIFIER>.so (once), makes a new
    instance, brings it into STATE as tests/fmu/test_fmi_states.py does, calls FUNCTION with
@@ -18,6 +22,11 @@
    preceded by every message the FMU logged during the call, as
        log STATUS TEXT
    and followed by the messages logged while freeing, as "free STATUS TEXT".
+   For each misuse the host makes two instances in step mode, each with an FMU state, makes the
+   wrong call on the first and prints, after the messages logged during the call,
+       misuse FUNCTION HOW STATUS WORKS
+   WORKS is 1 if afterwards both instances still step, take, restore, serialize and free their
+   own FMU states with fmi2OK (their messages as "check STATUS TEXT"), else 0.
    Exit status: 0 all cases ran, 1 bad usage or plan, 2 a setup step failed.
 */
 #define _GNU_SOURCE
@@ -281,6 +290,82 @@ static void run_case(const char *state, const char *f)
     fflush(stdout);
 }
 
+/* Whether the instance s (in step mode at time 0) and its own FMU state s->saved still work: a
+   step, a new state taken, restored, serialized and freed, then s->saved restored and freed. */
+static int works(Instance *s)
+{
+    fmi2FMUstate made = NULL;
+    size_t size = 0;
+    fmi2Byte buf[1 << 16];
+    return FN(fmi2DoStep)(s->c, 0.0, H, fmi2True) == fmi2OK
+           && FN(fmi2GetFMUstate)(s->c, &made) == fmi2OK && made
+           && FN(fmi2SetFMUstate)(s->c, made) == fmi2OK
+           && FN(fmi2SerializedFMUstateSize)(s->c, made, &size) == fmi2OK && size <= sizeof buf
+           && FN(fmi2SerializeFMUstate)(s->c, made, buf, size) == fmi2OK
+           && FN(fmi2FreeFMUstate)(s->c, &made) == fmi2OK && !made
+           && FN(fmi2SetFMUstate)(s->c, s->saved) == fmi2OK
+           && FN(fmi2FreeFMUstate)(s->c, &s->saved) == fmi2OK && !s->saved;
+}
+
+/* The FMU-state function f called on s with the wrong pointer ``wrong`` (an FMU state, or for
+   the functions that take an fmi2FMUstate*, what that pointer points to is wrong: see HOW). */
+static int misuse_call(Instance *s, const char *f, const char *how, fmi2FMUstate wrong)
+{
+    fmi2FMUstate variable = wrong; /* the master's variable holding the wrong state */
+    /* "itself": the state passed where the address of the variable holding it is due */
+    fmi2FMUstate *address = strcmp(how, "itself") == 0 ? (fmi2FMUstate *)wrong : &variable;
+    size_t size = 0;
+    if (!strcmp(f, "fmi2SetFMUstate"))
+        return FN(fmi2SetFMUstate)(s->c, wrong);
+    if (!strcmp(f, "fmi2FreeFMUstate"))
+        return FN(fmi2FreeFMUstate)(s->c, address);
+    if (!strcmp(f, "fmi2GetFMUstate"))
+        return FN(fmi2GetFMUstate)(s->c, address);
+    if (!strcmp(f, "fmi2DeSerializeFMUstate"))
+        return FN(fmi2DeSerializeFMUstate)(s->c, s->serialized, s->size, address);
+    if (!strcmp(f, "fmi2SerializedFMUstateSize"))
+        return FN(fmi2SerializedFMUstateSize)(s->c, wrong, &size);
+    if (!strcmp(f, "fmi2SerializeFMUstate")) {
+        fmi2Byte *buf = malloc(s->size);
+        int status = FN(fmi2SerializeFMUstate)(s->c, wrong, buf, s->size);
+        free(buf);
+        return status;
+    }
+    fprintf(stderr, "not an FMU-state function: %s\n", f);
+    exit(1);
+}
+
+static void run_misuse(const char *f, const char *how)
+{
+    Instance a, b;
+    memset(&a, 0, sizeof a);
+    memset(&b, 0, sizeof b);
+    go(&a, "step");
+    go(&b, "step");
+    /* a block that no FMU handed out, its bytes such that reading it as an FMU state (or as
+       the address of one) would follow a wild pointer */
+    static unsigned char garbage[256];
+    memset(garbage, 0xa5, sizeof garbage);
+    fmi2FMUstate wrong = !strcmp(how, "never") ? (fmi2FMUstate)garbage
+                         : !strcmp(how, "other") ? b.saved : a.saved;
+    if (strcmp(how, "itself") && strcmp(how, "never") && strcmp(how, "other")) {
+        fprintf(stderr, "unknown misuse %s\n", how);
+        exit(1);
+    }
+    log_prefix = "log";
+    int status = misuse_call(&a, f, how, wrong);
+    log_prefix = "check";
+    int ok = works(&a);
+    ok = works(&b) && ok;
+    printf("misuse %s %s %d %d\n", f, how, status, ok);
+    log_prefix = "free";
+    FN(fmi2FreeInstance)(a.c);
+    FN(fmi2FreeInstance)(b.c);
+    free(a.serialized);
+    free(b.serialized);
+    fflush(stdout);
+}
+
 int main(int argc, char **argv)
 {
     if (argc != 2) {
@@ -312,6 +397,8 @@ int main(int argc, char **argv)
             fmu.has_set[k] = 1;
         } else if (sscanf(line, "case %255s %255s", b, c) == 2 && fmu.lib) {
             run_case(b, c);
+        } else if (sscanf(line, "misuse %255s %255s", b, c) == 2 && fmu.lib) {
+            run_misuse(b, c);
         } else if (sscanf(line, "%2047s", a) == 1) {
             fprintf(stderr, "bad plan line: %s", line);
             return 1;

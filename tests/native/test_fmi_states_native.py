@@ -95,3 +95,54 @@ def test_every_function_in_every_state_natively(built, host, tmp_path, model):
         if any(s >= limit for s, m in case["free"]):
             wrong.append(f"{state} {function}: freeing logged {case['free']}")
     assert not wrong, "\n".join(wrong)
+
+
+#: The FMU-state functions and the wrong pointers they are given (tests/native/fmi_states_host.c):
+#: "itself" only where an fmi2FMUstate* is due (fmusim 0.0.39 passes the state itself to
+#: fmi2FreeFMUstate), "never" and "other" (another instance's live state) everywhere.
+MISUSES = ([(f, "itself") for f in ("fmi2FreeFMUstate", "fmi2GetFMUstate", "fmi2DeSerializeFMUstate")]
+           + [(f, how) for how in ("never", "other")
+              for f in ("fmi2SetFMUstate", "fmi2FreeFMUstate", "fmi2SerializedFMUstateSize",
+                        "fmi2SerializeFMUstate", "fmi2GetFMUstate", "fmi2DeSerializeFMUstate")])
+
+
+@pytest.mark.parametrize("model", tuple(fmu_build.SLAVES))
+def test_foreign_fmu_state_pointers_are_refused_natively(built, host, tmp_path, model):
+    """A state function given a pointer the instance did not hand out (the state itself where
+    its address is due, garbage never handed out, another instance's live state) returns
+    fmi2Error with a logged message instead of reading through it, and both instances go on
+    working, their own states intact."""
+    p = plan(built[model], tmp_path / "fmu", tmp_path / "plan.txt")
+    text = p.read_text().splitlines()
+    head = [line for line in text if not line.startswith("case ")]
+    p.write_text("\n".join(head + [f"misuse {f} {how}" for f, how in MISUSES]) + "\n")
+    proc = native.run(host, p, cwd=tmp_path)
+    assert proc.returncode == 0, (proc.returncode, proc.stderr[-3000:], proc.stdout[-3000:])
+    records, current = {}, None
+    for line in proc.stdout.splitlines():
+        kind, _, rest = line.partition(" ")
+        if kind == "log":
+            pending = records.setdefault("pending", [])
+            status, _, message = rest.partition(" ")
+            pending.append((int(status), message))
+        elif kind == "misuse":
+            function, how, status, works = rest.split(" ")
+            current = records[function, how] = {"status": int(status), "works": works == "1",
+                                                "log": records.pop("pending", []), "after": []}
+        elif kind in ("check", "free") and current is not None:
+            status, _, message = rest.partition(" ")
+            current["after"].append((int(status), message))
+    assert sorted(k for k in records if k != "pending") == sorted(MISUSES)
+    wrong = []
+    for (function, how), case in records.items():
+        if case["status"] != ERROR:
+            wrong.append(f"{function} {how}: status {case['status']}, want {ERROR}")
+        said = [m for s, m in case["log"] if s == ERROR and m.startswith(function + ":")]
+        if len(said) != 1 or not ("is not a live FMU state of this instance" in said[0]
+                                  or "itself where the address" in said[0]):
+            wrong.append(f"{function} {how}: logged {case['log']}")
+        if not case["works"]:
+            wrong.append(f"{function} {how}: an instance or its own state broke afterwards: {case['after']}")
+        if any(s >= WARNING for s, m in case["after"]):
+            wrong.append(f"{function} {how}: messages afterwards {case['after']}")
+    assert not wrong, "\n".join(wrong)
