@@ -60,23 +60,209 @@
    by the build (wallmo.system.fmi_status.variables_header).
 */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+#else
 #include <dlfcn.h>
 #include <fcntl.h>
-#include <math.h>
 #include <pthread.h>
+#include <sys/file.h>
+#include <unistd.h>
+#endif
+#include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/file.h>
-#include <unistd.h>
 #include <wchar.h>
 
 #include "fmi2Functions.h"
 
-#define EXPORT __attribute__((visibility("default")))
+/* pythonfmu's library beside this one: <model>INNER_SUFFIX for <model>.so on Linux,
+   <model>INNER_SUFFIX_WIN64 for <model>.dll on Windows. */
 #define INNER_SUFFIX "_pythonfmu.so"
+#define INNER_SUFFIX_WIN64 "_pythonfmu.dll"
+
+/* -- platform layer: loading libraries, this library's own path, locks --------------------
+   Everything else in this file is the same C on Linux and Windows. */
+#ifdef _WIN32
+#define EXPORT __declspec(dllexport)
+#define INNER INNER_SUFFIX_WIN64
+#define LIBRARY_EXTENSION ".dll"
+
+static void *library_symbol(void *lib, const char *name)
+{
+    FARPROC f = GetProcAddress((HMODULE)lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p); /* a data symbol (e.g. Py_IgnoreEnvironmentFlag) or a function */
+    return p;
+}
+
+static int is_separator(char c) { return c == '\\' || c == '/'; }
+
+/* UTF-8 text as UTF-16 (malloc'd), NULL if it is not UTF-8 or memory is short. */
+static wchar_t *wide(const char *text)
+{
+    int n = MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, text, -1, NULL, 0);
+    wchar_t *w = n > 0 ? malloc((size_t)n * sizeof *w) : NULL;
+    if (w && !MultiByteToWideChar(CP_UTF8, MB_ERR_INVALID_CHARS, text, -1, w, n)) {
+        free(w);
+        w = NULL;
+    }
+    return w;
+}
+
+/* UTF-16 text as UTF-8 (malloc'd), NULL if memory is short. */
+static char *narrow(const wchar_t *text)
+{
+    int n = WideCharToMultiByte(CP_UTF8, 0, text, -1, NULL, 0, NULL, NULL);
+    char *u = n > 0 ? malloc((size_t)n) : NULL;
+    if (u && !WideCharToMultiByte(CP_UTF8, 0, text, -1, u, n, NULL, NULL)) {
+        free(u);
+        u = NULL;
+    }
+    return u;
+}
+
+/* The system's reason for the last failed call (GetLastError) in why. */
+static void last_error(char *why, size_t size)
+{
+    DWORD code = GetLastError();
+    char text[512] = "";
+    FormatMessageA(FORMAT_MESSAGE_FROM_SYSTEM | FORMAT_MESSAGE_IGNORE_INSERTS, NULL, code, 0, text,
+                   sizeof text, NULL);
+    text[strcspn(text, "\r\n")] = '\0';
+    snprintf(why, size, "Windows error %lu%s%s", (unsigned long)code, text[0] ? ": " : "", text);
+}
+
+/* The full path of a loaded module (malloc'd UTF-16), NULL if it cannot be had. */
+static wchar_t *module_wpath(HMODULE module)
+{
+    for (DWORD cap = MAX_PATH; cap <= 65536; cap *= 2) {
+        wchar_t *buf = malloc(cap * sizeof *buf);
+        if (!buf)
+            return NULL;
+        DWORD n = GetModuleFileNameW(module, buf, cap);
+        if (n > 0 && n < cap)
+            return buf;
+        free(buf);
+        if (n == 0)
+            return NULL;
+    }
+    return NULL;
+}
+
+/* The same as UTF-8 (malloc'd). */
+static char *module_path(HMODULE module)
+{
+    wchar_t *w = module_wpath(module);
+    char *u = w ? narrow(w) : NULL;
+    free(w);
+    return u;
+}
+
+/* The module containing ``address`` (its reference count unchanged), NULL if none. */
+static HMODULE module_of(const void *address)
+{
+    HMODULE m = NULL;
+    if (!GetModuleHandleExW(GET_MODULE_HANDLE_EX_FLAG_FROM_ADDRESS | GET_MODULE_HANDLE_EX_FLAG_UNCHANGED_REFCOUNT,
+                            (LPCWSTR)address, &m))
+        return NULL;
+    return m;
+}
+
+/* The library at the full path ``path`` (UTF-8), its own imports looked for in its folder
+   first (LOAD_WITH_ALTERED_SEARCH_PATH); NULL with the reason in why. */
+static void *load_full_path(const char *path, char *why, size_t size)
+{
+    wchar_t *w = wide(path);
+    HMODULE lib = w ? LoadLibraryExW(w, NULL, LOAD_WITH_ALTERED_SEARCH_PATH) : NULL;
+    if (!lib) {
+        char reason[600];
+        if (w)
+            last_error(reason, sizeof reason);
+        else
+            strcpy(reason, "the path is not UTF-8 text");
+        snprintf(why, size, "cannot load %s: %s", path, reason);
+    }
+    free(w);
+    return lib;
+}
+
+/* This library's own path (malloc'd UTF-8), NULL if it cannot be had. */
+static char *own_path(void)
+{
+    HMODULE self = module_of((const void *)&own_path);
+    return self ? module_path(self) : NULL;
+}
+
+/* pythonfmu's library, never unloaded: FreeLibrary is not allowed while Windows unloads this
+   one (DllMain and the C runtime's destructors run under the loader lock), and pythonfmu's
+   static destructors must not run while Python may still call into its objects. */
+static void *open_inner(const char *path, char *why, size_t size) { return load_full_path(path, why, size); }
+
+typedef SRWLOCK Lock;
+#define LOCK_INITIALIZER SRWLOCK_INIT
+static void lock(Lock *l) { AcquireSRWLockExclusive(l); }
+static void unlock(Lock *l) { ReleaseSRWLockExclusive(l); }
+
+static INIT_ONCE inner_once = INIT_ONCE_STATIC_INIT;
+static void load_inner(void);
+static BOOL CALLBACK load_inner_once(PINIT_ONCE once, PVOID parameter, PVOID *context)
+{
+    (void)once, (void)parameter, (void)context;
+    load_inner();
+    return TRUE;
+}
+static void run_load_inner_once(void) { InitOnceExecuteOnce(&inner_once, load_inner_once, NULL, NULL); }
+#else
+#define EXPORT __attribute__((visibility("default")))
+#define INNER INNER_SUFFIX
+#define LIBRARY_EXTENSION ".so"
+
+static void *library_symbol(void *lib, const char *name) { return dlsym(lib, name); }
+
+static int is_separator(char c) { return c == '/'; }
+
+/* This library's own path as the dynamic loader has it (malloc'd; maybe relative). */
+static char *own_path(void)
+{
+    Dl_info info;
+    if (!dladdr((void *)&own_path, &info) || !info.dli_fname)
+        return NULL;
+    return strdup(info.dli_fname);
+}
+
+static void *open_inner(const char *path, char *why, size_t size)
+{
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    if (!lib)
+        snprintf(why, size, "%s", dlerror());
+    return lib;
+}
+
+typedef pthread_mutex_t Lock;
+#define LOCK_INITIALIZER PTHREAD_MUTEX_INITIALIZER
+static void lock(Lock *l) { pthread_mutex_lock(l); }
+static void unlock(Lock *l) { pthread_mutex_unlock(l); }
+
+static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
+static void load_inner(void);
+static void run_load_inner_once(void) { pthread_once(&inner_once, load_inner); }
+#endif
+
+/* The last path separator in path, NULL if none. */
+static char *last_separator(char *path)
+{
+    char *last = NULL;
+    for (char *p = path; *p; p++)
+        if (is_separator(*p))
+            last = p;
+    return last;
+}
+
 /* Environment variable naming the CPython shared library to use. */
 #define PYTHON_ENV "WALLMO_PYTHON_LIBRARY"
 /* The build's Python shared library, relative to the FMU's root folder. */
@@ -86,10 +272,10 @@
 #define PYTHON_MINOR_MIN 10
 #define PYTHON_MINOR_MAX 20
 
-/* pythonfmu's entry points, resolved once from <model>_pythonfmu.so. */
+/* pythonfmu's entry points, resolved once from <model>_pythonfmu.so (.dll). */
 static struct {
     void *lib;
-    char model[256]; /* the model identifier: this library's file name without .so */
+    char model[256]; /* the model identifier: this library's file name without .so (.dll) */
     char error[4096];
 #define F(name) name##TYPE *name;
     F(fmi2GetTypesPlatform) F(fmi2GetVersion) F(fmi2SetDebugLogging) F(fmi2Instantiate)
@@ -105,8 +291,6 @@ static struct {
     void (*finalizePythonInterpreter)(void); /* optional, see instantiate_inner */
 } inner;
 
-static pthread_once_t inner_once = PTHREAD_ONCE_INIT;
-
 /* -- finding and starting CPython ------------------------------------------ */
 
 typedef int PyIsInitializedTYPE(void);
@@ -119,6 +303,238 @@ typedef wchar_t *PyDecodeLocaleTYPE(const char *, size_t *);
 /* Which Python the instances run in, for the log (set by load_inner). */
 static char python_note[1200];
 
+
+/* The version of the CPython in lib ("3.12.1"), its minor number in *minor; NULL if lib is no
+   CPython shared library with the functions used here. */
+static const char *python_version(void *lib, int *minor, char *text, size_t size)
+{
+    PyGetVersionTYPE *version = (PyGetVersionTYPE *)library_symbol(lib, "Py_GetVersion");
+    int major = 0;
+    *minor = 0;
+    if (!version || !library_symbol(lib, "Py_IsInitialized") || !library_symbol(lib, "Py_InitializeEx") ||
+        !library_symbol(lib, "PyEval_SaveThread"))
+        return NULL;
+    snprintf(text, size, "%s", version());
+    text[strcspn(text, " ")] = '\0';
+    if (sscanf(text, "%d.%d", &major, minor) != 2 || major != 3)
+        *minor = -1;
+    return text;
+}
+
+#ifdef _WIN32
+/* -- finding and starting CPython on Windows ----------------------------------------------
+   pythonfmu's DLL imports python3.dll (CPython's stable-ABI forwarder, which forwards to
+   python3XY.dll), so Windows resolves that import when the DLL loads.  The CPython is chosen
+   first and python3.dll is then made to be its own (pair_python3): a module already loaded
+   under a name satisfies every later import of that name, whatever folder it came from.
+
+     1. a host that already has an interpreter (python.exe running fmpy, any embedding
+        program, or another WallMo FMU loaded earlier): its python3XY.dll (or python3.dll) is
+        loaded in the process, and that one is used;
+     2. else the CPython DLL that WALLMO_PYTHON_LIBRARY names by its full path (python3XY.dll
+        of an installed CPython or of the Windows embeddable package), and only that one;
+     3. (reserved for a CPython runtime bundled in the FMU: not shipped yet; it would be
+        looked for here, under the FMU's root folder, before giving up.)
+
+   A CPython the front end starts ignores the host's PYTHONHOME, PYTHONPATH and user site
+   folder (another Python's settings would break it) and has its home in its own folder. */
+
+/* The CPython DLL loaded in this process, NULL if none. */
+static void *loaded_python(void)
+{
+    char name[32];
+    for (int minor = PYTHON_MINOR_MAX; minor >= PYTHON_MINOR_MIN; minor--) {
+        snprintf(name, sizeof name, "python3%d.dll", minor);
+        HMODULE lib = GetModuleHandleA(name);
+        char version[64];
+        int found;
+        if (lib && python_version(lib, &found, version, sizeof version))
+            return lib;
+    }
+    /* only python3.dll by that name (e.g. a debug or renamed build): the module it forwards to */
+    HMODULE forwarder = GetModuleHandleA("python3.dll");
+    void *f = forwarder ? library_symbol(forwarder, "Py_IsInitialized") : NULL;
+    return f ? module_of(f) : NULL;
+}
+
+/* Whether path is a full Windows path (C:\... or \\server\...). */
+static int full_path(const char *path)
+{
+    return (((path[0] | 0x20) >= 'a' && (path[0] | 0x20) <= 'z' && path[1] == ':' && is_separator(path[2]))
+            || (is_separator(path[0]) && is_separator(path[1])));
+}
+
+/* The CPython 3.PYTHON_MINOR_MIN+ DLL at the full path ``path`` (never unloaded once accepted);
+   NULL with the reason in why. */
+static void *open_python(const char *path, char *why, size_t size)
+{
+    if (!full_path(path)) {
+        snprintf(why, size, "%s is not a full path (such as C:\\Python312\\python312.dll)", path);
+        return NULL;
+    }
+    void *lib = load_full_path(path, why, size);
+    if (!lib)
+        return NULL;
+    char version[64];
+    int minor;
+    if (!python_version(lib, &minor, version, sizeof version)) {
+        snprintf(why, size, "%s is not a CPython DLL", path);
+        FreeLibrary((HMODULE)lib);
+        return NULL;
+    }
+    if (minor < PYTHON_MINOR_MIN) {
+        snprintf(why, size, "%s is CPython %s, older than 3.%d", path, version, PYTHON_MINOR_MIN);
+        FreeLibrary((HMODULE)lib);
+        return NULL;
+    }
+    return lib;
+}
+
+/* The value of the environment variable ``name`` (malloc'd UTF-8), NULL if unset or empty. */
+static char *environment(const wchar_t *name)
+{
+    DWORD n = GetEnvironmentVariableW(name, NULL, 0);
+    if (n <= 1)
+        return NULL;
+    wchar_t *w = malloc(n * sizeof *w);
+    char *u = NULL;
+    if (w && GetEnvironmentVariableW(name, w, n) == n - 1)
+        u = narrow(w);
+    free(w);
+    return u;
+}
+
+static int find_python(const char *root, void **python, char *error, size_t size)
+{
+    char why[1200];
+    (void)root; /* for the bundled runtime (step 3) */
+    if ((*python = loaded_python()) != NULL)
+        return 0;
+    char *chosen = environment(L"" PYTHON_ENV);
+    if (chosen) {
+        *python = open_python(chosen, why, sizeof why);
+        free(chosen);
+        if (!*python)
+            snprintf(error, size,
+                     "cannot use the CPython DLL that " PYTHON_ENV " names: %s. Set " PYTHON_ENV " to the "
+                     "full path of a CPython 3.%d or newer DLL (python3XY.dll, e.g. of the Windows "
+                     "embeddable package), or unset it in a host that has a Python interpreter",
+                     why, PYTHON_MINOR_MIN);
+        return *python ? 0 : -1;
+    }
+    /* step 3, a CPython runtime bundled in the FMU under root, goes here */
+    snprintf(error, size,
+             "found no CPython 3.%d or newer DLL, which it needs: the host has no Python interpreter "
+             "(no python3XY.dll is loaded) and " PYTHON_ENV " is not set. Set " PYTHON_ENV " to the full "
+             "path of a CPython 3.%d or newer DLL (e.g. " PYTHON_ENV "=C:\\Python312\\python312.dll, or "
+             "python312.dll of the Windows embeddable package)",
+             PYTHON_MINOR_MIN, PYTHON_MINOR_MIN);
+    return -1;
+}
+
+/* Make the process's python3.dll the one beside ``python`` (loaded by its full path unless a
+   python3.dll is loaded already, which must then forward to ``python``): 0, else -1 with the
+   reason in error. */
+static int pair_python3(void *python, char *error, size_t size)
+{
+    void *ours = library_symbol(python, "Py_IsInitialized");
+    char *path = module_path((HMODULE)python);
+    HMODULE forwarder = GetModuleHandleA("python3.dll");
+    int status = 0;
+    if (!path) {
+        snprintf(error, size, "cannot find the path of the CPython DLL");
+        return -1;
+    }
+    if (!forwarder) {
+        char *beside = malloc(strlen(path) + sizeof "python3.dll");
+        char why[1200];
+        if (!beside) {
+            free(path);
+            snprintf(error, size, "out of memory");
+            return -1;
+        }
+        strcpy(beside, path);
+        char *slash = last_separator(beside);
+        strcpy(slash ? slash + 1 : beside, "python3.dll");
+        forwarder = (HMODULE)load_full_path(beside, why, sizeof why);
+        if (!forwarder)
+            snprintf(error, size, "pythonfmu's DLL needs python3.dll beside the CPython DLL %s: %s", path, why);
+        free(beside);
+        status = forwarder ? 0 : -1;
+    }
+    if (forwarder && library_symbol(forwarder, "Py_IsInitialized") != ours) {
+        char *other = module_path(forwarder);
+        snprintf(error, size, "the python3.dll loaded in this process (%s) belongs to another CPython than %s",
+                 other ? other : "?", path);
+        free(other);
+        status = -1;
+    }
+    free(path);
+    return status;
+}
+
+typedef void PySetPythonHomeTYPE(const wchar_t *);
+
+static int start_python(void *python, char *error, size_t size)
+{
+    PyIsInitializedTYPE *is_initialized = (PyIsInitializedTYPE *)library_symbol(python, "Py_IsInitialized");
+    PyInitializeExTYPE *initialize = (PyInitializeExTYPE *)library_symbol(python, "Py_InitializeEx");
+    PyEvalSaveThreadTYPE *save_thread = (PyEvalSaveThreadTYPE *)library_symbol(python, "PyEval_SaveThread");
+    PySetPythonHomeTYPE *set_home = (PySetPythonHomeTYPE *)library_symbol(python, "Py_SetPythonHome");
+    char version[64] = "3";
+    int minor;
+    python_version(python, &minor, version, sizeof version);
+    char *path = module_path((HMODULE)python);
+    const char *shown = path ? path : "?";
+    int status = 0;
+    if (!is_initialized || !initialize || !save_thread) {
+        snprintf(error, size, "%s is not a usable CPython DLL", shown);
+        status = -1;
+    } else if (pair_python3(python, error, size) != 0) {
+        status = -1;
+    } else if (is_initialized()) {
+        snprintf(python_note, sizeof python_note, "running in the CPython %s already started in this "
+                 "process (%s)", version, shown);
+    } else {
+        /* The FMUs of one process may start at once from several threads, each with its own
+           copy of this library: a mutex named after the process lets one of them start Python. */
+        char name[64];
+        snprintf(name, sizeof name, "Local\\wallmo-python-start-%lu", (unsigned long)GetCurrentProcessId());
+        HANDLE mutex = CreateMutexA(NULL, FALSE, name);
+        if (mutex)
+            WaitForSingleObject(mutex, INFINITE);
+        if (is_initialized()) {
+            snprintf(python_note, sizeof python_note, "running in the CPython %s another FMU started in "
+                     "this process (%s)", version, shown);
+        } else {
+            /* CPython's legacy configuration reads these globals in Py_InitializeEx: no
+               PYTHON* variables, no user site folder, the home in the DLL's own folder (where the
+               embeddable package and an installed CPython keep the standard library). */
+            int *ignore_environment = (int *)library_symbol(python, "Py_IgnoreEnvironmentFlag");
+            int *no_user_site = (int *)library_symbol(python, "Py_NoUserSiteDirectory");
+            if (ignore_environment)
+                *ignore_environment = 1;
+            if (no_user_site)
+                *no_user_site = 1;
+            wchar_t *home = module_wpath((HMODULE)python); /* must live as long as Python */
+            wchar_t *slash = home ? wcsrchr(home, L'\\') : NULL;
+            if (slash && set_home) {
+                *slash = L'\0';
+                set_home(home);
+            }
+            initialize(0); /* 0: no signal handlers in the host */
+            save_thread(); /* release the GIL: pythonfmu takes it in every call, in any thread */
+            snprintf(python_note, sizeof python_note, "started CPython %s (%s)", version, shown);
+        }
+        if (mutex) {
+            ReleaseMutex(mutex);
+            CloseHandle(mutex);
+        }
+    }
+    free(path);
+    return status;
+}
+#else
 /* printf-style text appended to buf (truncated, never overflowing). */
 static void append(char *buf, size_t size, const char *format, ...)
 {
@@ -129,23 +545,6 @@ static void append(char *buf, size_t size, const char *format, ...)
     va_start(ap, format);
     vsnprintf(buf + n, size - n, format, ap);
     va_end(ap);
-}
-
-/* The version of the CPython in lib ("3.12.1"), its minor number in *minor; NULL if lib is no
-   CPython shared library with the functions used here. */
-static const char *python_version(void *lib, int *minor, char *text, size_t size)
-{
-    PyGetVersionTYPE *version = (PyGetVersionTYPE *)dlsym(lib, "Py_GetVersion");
-    int major = 0;
-    *minor = 0;
-    if (!version || !dlsym(lib, "Py_IsInitialized") || !dlsym(lib, "Py_InitializeEx") ||
-        !dlsym(lib, "PyEval_SaveThread"))
-        return NULL;
-    snprintf(text, size, "%s", version());
-    text[strcspn(text, " ")] = '\0';
-    if (sscanf(text, "%d.%d", &major, minor) != 2 || major != 3)
-        *minor = -1;
-    return text;
 }
 
 /* lib of a CPython 3.PYTHON_MINOR_MIN+ shared library at path (a file or a name the dynamic
@@ -313,15 +712,22 @@ static int start_python(void *python, char *error, size_t size)
     return 0;
 }
 
-/* The FMU's root folder (malloc'd) from the path of this library, <root>/binaries/linux64/x.so
-   (a relative path, as some hosts pass to dlopen, made absolute first). */
+#endif
+
+/* The FMU's root folder (malloc'd) from the path of this library,
+   <root>/binaries/<platform>/<model>.so (.dll) (on Linux a relative path, as some hosts pass to
+   dlopen, made absolute first). */
 static char *fmu_root(const char *library)
 {
+#ifdef _WIN32
+    char *root = strdup(library); /* GetModuleFileNameW gives the full path */
+#else
     char *root = library[0] == '/' ? strdup(library) : realpath(library, NULL);
+#endif
     if (!root)
         return NULL;
     for (int up = 0; up < 3; up++) {
-        char *slash = strrchr(root, '/');
+        char *slash = last_separator(root);
         if (slash)
             *slash = '\0';
     }
@@ -332,44 +738,50 @@ static char *fmu_root(const char *library)
 
 static void load_inner(void)
 {
-    Dl_info info;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) {
+    char *self = own_path();
+    if (!self) {
         strcpy(inner.error, "cannot find the path of the WallMo FMI front end library");
         return;
     }
-    const char *base = strrchr(info.dli_fname, '/');
-    snprintf(inner.model, sizeof inner.model, "%s", base ? base + 1 : info.dli_fname);
+    const char *slash = last_separator(self);
+    snprintf(inner.model, sizeof inner.model, "%s", slash ? slash + 1 : self);
     inner.model[strcspn(inner.model, ".")] = '\0';
-    char *root = fmu_root(info.dli_fname);
+    char *root = fmu_root(self);
     if (!root) {
-        snprintf(inner.error, sizeof inner.error, "cannot find the FMU's folder from %s", info.dli_fname);
+        snprintf(inner.error, sizeof inner.error, "cannot find the FMU's folder from %s", self);
+        free(self);
         return;
     }
     void *python;
     int found = find_python(root, &python, inner.error, sizeof inner.error);
     free(root);
-    if (found != 0 || start_python(python, inner.error, sizeof inner.error) != 0)
-        return;
-    inner.error[0] = '\0';
-    size_t n = strlen(info.dli_fname);
-    char *path = malloc(n + sizeof INNER_SUFFIX);
-    if (!path) {
-        strcpy(inner.error, "out of memory");
+    if (found != 0 || start_python(python, inner.error, sizeof inner.error) != 0) {
+        free(self);
         return;
     }
-    memcpy(path, info.dli_fname, n + 1);
-    if (n > 3 && strcmp(path + n - 3, ".so") == 0)
-        path[n - 3] = '\0';
-    strcat(path, INNER_SUFFIX);
-    inner.lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    inner.error[0] = '\0';
+    size_t n = strlen(self), ext = strlen(LIBRARY_EXTENSION);
+    char *path = malloc(n + sizeof INNER);
+    if (!path) {
+        strcpy(inner.error, "out of memory");
+        free(self);
+        return;
+    }
+    memcpy(path, self, n + 1);
+    free(self);
+    if (n > ext && strcmp(path + n - ext, LIBRARY_EXTENSION) == 0)
+        path[n - ext] = '\0';
+    strcat(path, INNER);
+    char why[2048];
+    inner.lib = open_inner(path, why, sizeof why);
     if (!inner.lib) {
-        snprintf(inner.error, sizeof inner.error, "cannot load pythonfmu's library: %s", dlerror());
+        snprintf(inner.error, sizeof inner.error, "cannot load pythonfmu's library: %s", why);
         free(path);
         return;
     }
     free(path);
 #define F(name)                                                                             \
-    if (!(inner.name = (name##TYPE *)dlsym(inner.lib, #name))) {                             \
+    if (!(inner.name = (name##TYPE *)library_symbol(inner.lib, #name))) {                    \
         strcpy(inner.error, "pythonfmu library has no " #name);                              \
         return;                                                                             \
     }
@@ -383,7 +795,7 @@ static void load_inner(void)
     F(fmi2GetRealOutputDerivatives) F(fmi2DoStep) F(fmi2CancelStep) F(fmi2GetStatus)
     F(fmi2GetRealStatus) F(fmi2GetIntegerStatus) F(fmi2GetBooleanStatus) F(fmi2GetStringStatus)
 #undef F
-    inner.finalizePythonInterpreter = (void (*)(void))dlsym(inner.lib, "finalizePythonInterpreter");
+    inner.finalizePythonInterpreter = (void (*)(void))library_symbol(inner.lib, "finalizePythonInterpreter");
     inner.error[0] = '\0';
 }
 
@@ -394,26 +806,28 @@ static void load_inner(void)
    Its exported finalizePythonInterpreter() empties that pointer; done right after each
    instantiation (the state is needed only while pythonfmu creates an instance), under a
    lock, as pythonfmu does not lock there. */
-static pthread_mutex_t instantiate_lock = PTHREAD_MUTEX_INITIALIZER;
+static Lock instantiate_lock = LOCK_INITIALIZER;
 
 static fmi2Component instantiate_inner(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                        fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                        fmi2Boolean visible)
 {
-    pthread_mutex_lock(&instantiate_lock);
+    lock(&instantiate_lock);
     fmi2Component c = inner.fmi2Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions,
                                             visible, fmi2True);
     if (inner.finalizePythonInterpreter)
         inner.finalizePythonInterpreter();
-    pthread_mutex_unlock(&instantiate_lock);
+    unlock(&instantiate_lock);
     return c;
 }
 
+#ifndef _WIN32 /* on Windows pythonfmu's DLL stays loaded (see open_inner) */
 __attribute__((destructor)) static void unload_inner(void)
 {
     if (inner.lib)
         dlclose(inner.lib);
 }
+#endif
 
 /* The instance's place in the FMI 2.0 co-simulation state diagram (one bit each, so that a
    function's allowed states are a mask).  pythonfmu never returns fmi2Pending and the slaves
@@ -981,7 +1395,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
                                      const fmi2CallbackFunctions *functions, fmi2Boolean visible,
                                      fmi2Boolean loggingOn)
 {
-    pthread_once(&inner_once, load_inner);
+    run_load_inner_once();
     if (inner.error[0] || !inner.lib) {
         char text[sizeof inner.error + sizeof inner.model + 8];
         snprintf(text, sizeof text, "FMU %s %s.", inner.model, inner.error);

@@ -1,4 +1,4 @@
-"""The FMUs' FMI status front end: a small C library in front of pythonfmu's (Linux).
+"""The FMUs' FMI status front end: a small C library in front of pythonfmu's (Linux, Windows).
 
 pythonfmu 0.7.0's export library maps a slave's ``do_step`` returning False to
 fmi2Discard and any Python exception to fmi2Fatal; it has no way to return
@@ -8,7 +8,8 @@ exceptions the Python side cannot raise).  ``fmus/common/wallmo_fmi2_status.c``
 forwards every FMI call to pythonfmu's library and returns fmi2Error from a call
 during which the slave logged an error (see that file).  :func:`wrap_binaries`
 puts it in an FMU as ``binaries/linux64/<model>.so`` with pythonfmu's library
-renamed ``<model>_pythonfmu.so``.
+renamed ``<model>_pythonfmu.so``, and, built for Windows, as
+``binaries/win64/<model>.dll`` with pythonfmu's DLL renamed ``<model>_pythonfmu.dll``.
 
 pythonfmu's library does not link libpython, so outside a Python process it
 cannot load.  The front end first makes a CPython shared library's symbols
@@ -28,8 +29,13 @@ information, a relative source name; :func:`compiler_id` is part of the FMU's
 input hash.  The compiler is the system's ``cc`` (or ``gcc``) where there is
 one, else zig's clang from the ``ziglang`` package (a dependency on Linux),
 targeting a fixed old glibc so that its output does not depend on the build
-machine.  The FMI headers are fmpy's copies of the standard ones.  Windows
-binaries are left as pythonfmu made them (there bad inputs give fmi2Discard).
+machine.  The FMI headers are fmpy's copies of the standard ones.
+
+The Windows front end is the same C source cross-compiled by zig's clang for
+x86_64-windows-gnu (:func:`windows_compiler`; zig links its own mingw-w64 runtime,
+built into zig's cache by the first Windows compile, which takes minutes).  Where
+zig cannot be had the build says so in one line and leaves pythonfmu's DLL as it is
+(there a bad input gives fmi2OK, and fmi2Discard from the next step).
 """
 from __future__ import annotations
 
@@ -50,13 +56,20 @@ CFLAGS = ("-std=c99", "-O2", "-g0", "-Wall", "-Wextra", "-fPIC", "-shared", "-fv
 LIBS = ("-ldl", "-lpthread")
 #: Suffix of pythonfmu's library next to the front end (INNER_SUFFIX in the C file).
 INNER_SUFFIX = "_pythonfmu.so"
+#: The same for the Windows DLL (INNER_SUFFIX_WIN64 in the C file).
+INNER_SUFFIX_WIN64 = "_pythonfmu.dll"
+#: Compiler flags of the Windows front end: as CFLAGS, stripped (-s: no PDB file, and zig's
+#: output is then the same bytes on every build); a DLL exports only what it marks dllexport.
+WINDOWS_CFLAGS = ("-std=c99", "-O2", "-g0", "-s", "-Wall", "-Wextra", "-shared")
+#: zig's target for binaries/win64: x86-64 Windows with zig's mingw-w64 runtime (UCRT).
+WINDOWS_TARGET = "x86_64-windows-gnu"
 #: Where an FMU records the build's Python shared library (RECORDED_PYTHON in the C file).
 RECORDED_PYTHON = "resources/wallmo_python_library.txt"
 #: Environment variable naming the CPython shared library an FMU uses (PYTHON_ENV in the C file).
 PYTHON_ENV = "WALLMO_PYTHON_LIBRARY"
 #: The names above that the C file defines too (``#define NAME "value"``): compile_library
 #: refuses a front end whose value differs (c_constant_problems).
-SHARED_WITH_C = ("INNER_SUFFIX", "RECORDED_PYTHON", "PYTHON_ENV")
+SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV")
 #: zig's target: x86-64 Linux with glibc 2.17 (zig links against its own stubs of that
 #: version, so the binary neither depends on the build machine's glibc nor needs a newer one).
 ZIG_TARGET = "x86_64-linux-gnu.2.17"
@@ -97,6 +110,25 @@ def compiler_id() -> str:
         zig = subprocess.run([sys.executable, "-m", "ziglang", "version"], capture_output=True, text=True)
         return f"zig {zig.stdout.strip()} cc -target {ZIG_TARGET} ({first})"
     return first
+
+
+def windows_compiler() -> list[str] | None:
+    """The C compiler command for binaries/win64: zig's ``cc`` for WINDOWS_TARGET from the
+    ``ziglang`` package of this Python; None if that package is not installed."""
+    if importlib.util.find_spec("ziglang") is None:
+        return None
+    return [sys.executable, "-m", "ziglang", "cc", "-target", WINDOWS_TARGET]
+
+
+@functools.lru_cache(maxsize=None)
+def windows_compiler_id() -> str:
+    """What identifies the Windows compiler's output: zig's version and target ("none" without
+    zig)."""
+    cc = windows_compiler()
+    if cc is None:
+        return "none"
+    zig = subprocess.run([sys.executable, "-m", "ziglang", "version"], capture_output=True, text=True)
+    return f"zig {zig.stdout.strip()} cc -target {WINDOWS_TARGET}"
 
 
 def build_python_library() -> Path | None:
@@ -165,12 +197,14 @@ def variables_header(model_description: bytes) -> bytes:
 
 
 def compile_c(source: Path, output: Path, flags: tuple[str, ...] = CFLAGS, libs: tuple[str, ...] = LIBS,
-              headers: dict[str, bytes] | None = None) -> Path:
-    """Compile ``source`` to ``output`` with :func:`compiler` (the FMI headers on the include
-    path, and ``headers``, file name -> content, beside the source), in a scratch folder under
-    a relative name so the result does not depend on where the source lives; RuntimeError
-    naming the problem."""
-    cc = compiler()
+              headers: dict[str, bytes] | None = None, cc: list[str] | None = None) -> Path:
+    """Compile ``source`` to ``output`` with ``cc`` (default :func:`compiler`; the FMI headers on
+    the include path, and ``headers``, file name -> content, beside the source), in a scratch
+    folder under a relative name so the result does not depend on where the source lives;
+    RuntimeError naming the problem.  For Windows (a ``cc`` with WINDOWS_TARGET) the scratch
+    output has ``output``'s name, which the linker writes into the DLL's export table."""
+    windows = cc is not None and WINDOWS_TARGET in cc
+    cc = cc or compiler()
     if cc is None:
         raise RuntimeError(f"no C compiler to build {source.name}: there is no cc or gcc on PATH "
                            "and the ziglang package (a dependency of wallmo on Linux) is not installed; "
@@ -180,11 +214,12 @@ def compile_c(source: Path, output: Path, flags: tuple[str, ...] = CFLAGS, libs:
         (tmp / source.name).write_bytes(source.read_bytes())
         for name, data in (headers or {}).items():
             (tmp / name).write_bytes(data)
-        cmd = [*cc, *flags, "-I", str(fmi_headers()), "-o", "out.bin", source.name, *libs]
+        out = output.name if windows else "out.bin"
+        cmd = [*cc, *flags, "-I", str(fmi_headers()), "-o", out, source.name, *libs]
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"cannot compile {source} with {' '.join(cc)}:\n{proc.stdout}{proc.stderr}")
-        output.write_bytes((tmp / "out.bin").read_bytes())
+        output.write_bytes((tmp / out).read_bytes())
     output.chmod(0o755)
     return output
 
@@ -201,27 +236,49 @@ def c_constant_problems(c_source: str, where: str = "front end") -> list[str]:
     return problems
 
 
-def compile_library(source: Path, model_description: bytes) -> bytes:
+def compile_library(source: Path, model_description: bytes, platform: str = "linux64") -> bytes:
     """The front end compiled from ``source`` for the FMU whose modelDescription.xml is
-    ``model_description`` (RuntimeError naming the problem)."""
+    ``model_description``, for ``platform`` ("linux64" with :func:`compiler`, "win64" with
+    :func:`windows_compiler`; RuntimeError naming the problem)."""
     problems = c_constant_problems(source.read_text(encoding="utf-8"), str(source))
     if problems:
         raise RuntimeError("the front end and the build disagree:\n  " + "\n  ".join(problems))
     headers = {VARIABLES_HEADER: variables_header(model_description)}
     with tempfile.TemporaryDirectory(prefix="wallmo_fmi_status_") as tmp:
-        return compile_c(source, Path(tmp) / "front.so", headers=headers).read_bytes()
+        if platform == "linux64":
+            return compile_c(source, Path(tmp) / "front.so", headers=headers).read_bytes()
+        if platform != "win64":
+            raise ValueError(f"no front end for platform {platform!r} (linux64, win64)")
+        cc = windows_compiler()
+        if cc is None:
+            raise RuntimeError("no compiler for the Windows front end: the ziglang package is not installed")
+        name = ElementTree.fromstring(model_description).find("CoSimulation").get("modelIdentifier")
+        return compile_c(source, Path(tmp) / f"{name}.dll", flags=WINDOWS_CFLAGS, libs=(), headers=headers,
+                         cc=cc).read_bytes()
 
 
 def wrap_binaries(entries: dict[str, bytes], model: str, library: bytes,
-                  python_library: Path | None = None) -> dict[str, bytes]:
+                  python_library: Path | None = None, windows_library: bytes | None = None) -> dict[str, bytes]:
     """FMU entries with ``library`` as the Linux binary and pythonfmu's beside it, and the
-    path of ``python_library`` (the build's Python, if any) recorded in RECORDED_PYTHON."""
-    key = f"binaries/linux64/{model}.so"
-    if key not in entries:
-        raise RuntimeError(f"{model}: pythonfmu built no {key}")
+    path of ``python_library`` (the build's Python, if any) recorded in RECORDED_PYTHON; with
+    ``windows_library`` also that as the Windows binary and pythonfmu's DLL beside it (without,
+    pythonfmu's DLL stays the Windows binary)."""
     out = dict(entries)
-    out[f"binaries/linux64/{model}{INNER_SUFFIX}"] = out.pop(key)
-    out[key] = library
+    wrapped = [(f"binaries/linux64/{model}.so", INNER_SUFFIX, library)]
+    if windows_library is not None:
+        wrapped.append((f"binaries/win64/{model}.dll", INNER_SUFFIX_WIN64, windows_library))
+    for key, suffix, front in wrapped:
+        if key not in entries:
+            raise RuntimeError(f"{model}: pythonfmu built no {key}")
+        out[key.rsplit(".", 1)[0] + suffix] = out.pop(key)
+        out[key] = front
     if python_library is not None:
         out[RECORDED_PYTHON] = f"{python_library}\n".encode()
     return out
+
+
+def no_windows_compiler_line() -> str:
+    """The build's one line when it cannot make the Windows front end."""
+    return ("wallmo build: no zig (the ziglang package) to compile the Windows FMI front end: "
+            "binaries/win64 keeps pythonfmu's own DLL (no fmi2Error semantics, no state machine); "
+            "pip install ziglang to build it")

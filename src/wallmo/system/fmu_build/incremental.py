@@ -6,6 +6,7 @@ and there is no generation date.  An artefact is rebuilt only when the hash of i
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -69,10 +70,24 @@ def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
     """Hash of everything an FMU is built from."""
     chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), *build_code(),
               _pythonfmu_version().encode(), FMI_STATUS_SRC.read_bytes(), fmi_status.compiler_id().encode(),
-              str(fmi_status.build_python_library()).encode()]
+              fmi_status.windows_compiler_id().encode(), str(fmi_status.build_python_library()).encode()]
     for rel, data in core_files(core_src):
         chunks += [rel.encode(), data]
     return digest(chunks)
+
+
+@functools.lru_cache(maxsize=None)
+def _say_once(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
+def _windows_front_end(model_description: bytes) -> bytes | None:
+    """The Windows front end for the FMU whose modelDescription.xml is ``model_description``,
+    None (said once per process on stderr) if there is no compiler for it."""
+    if fmi_status.windows_compiler() is None:
+        _say_once(fmi_status.no_windows_compiler_line())
+        return None
+    return fmi_status.compile_library(FMI_STATUS_SRC, model_description, "win64")
 
 
 def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
@@ -121,8 +136,9 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
     entries["modelDescription.xml"] = postprocess_model_description(
         entries["modelDescription.xml"], guid, variables(model, core), initial_dependencies(model, core))
     # the front end checks value references against the final modelDescription.xml
-    entries = fmi_status.wrap_binaries(entries, model, fmi_status.compile_library(
-        FMI_STATUS_SRC, entries["modelDescription.xml"]), fmi_status.build_python_library())
+    md = entries["modelDescription.xml"]
+    entries = fmi_status.wrap_binaries(entries, model, fmi_status.compile_library(FMI_STATUS_SRC, md),
+                                       fmi_status.build_python_library(), _windows_front_end(md))
     write_zip(dest, entries)
     state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
     if _state is None:
