@@ -5,7 +5,8 @@
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
    them and what to record; the result goes to OUT as CSV.  For each plan the host dlopens
-   every FMU's binaries/linux64/<modelIdentifier>.so, instantiates, sets the parameters,
+   every FMU's binaries/linux64/<modelIdentifier>.so (LoadLibrary of
+   binaries\win64\<modelIdentifier>.dll in its Windows build), instantiates, sets the parameters,
    initialises, steps, reads the outputs, terminates, frees and dlcloses.  With --repeat N
    it does all that N times and fails unless every repetition gives the same result; with
    --threads each plan runs in its own thread, all started at once.
@@ -30,15 +31,82 @@
    returned NULL or a call returned fmi2Error or worse), 3 repetitions differ.
 */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+#else
 #include <dlfcn.h>
-#include <math.h>
 #include <pthread.h>
+#endif
+#include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+/* The platform layer: where an FMU's binary is, how it is loaded, and the resource URI.  On
+   Windows (built with zig, run natively or under wine) UNZIP_FOLDER is a Windows path and
+   --threads is not available. */
+#ifdef _WIN32
+#define BINARY "%s\\binaries\\win64\\%s.dll"
+typedef int Thread; /* no threads */
+
+static void *lib_open(const char *path) { return LoadLibraryA(path); }
+
+static void *lib_symbol(void *lib, const char *name)
+{
+    FARPROC f = GetProcAddress((HMODULE)lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p);
+    return p;
+}
+
+static int lib_close(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : -1; }
+
+static const char *lib_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
+    return text;
+}
+
+static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
+
+/* file:///C:/folder/resources */
+static void resource_uri(char *uri, size_t size, const char *folder)
+{
+    snprintf(uri, size, "file:///%s/resources", folder);
+    for (char *c = uri; *c; c++)
+        if (*c == '\\')
+            *c = '/';
+}
+#else
+#define BINARY "%s/binaries/linux64/%s.so"
+typedef pthread_t Thread;
+
+static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+
+static void *lib_symbol(void *lib, const char *name) { return dlsym(lib, name); }
+
+static int lib_close(void *lib) { return dlclose(lib); }
+
+static const char *lib_error(void) { return dlerror(); }
+
+static int lib_still_loaded(const char *path)
+{
+    void *still = dlopen(path, RTLD_NOW | RTLD_NOLOAD);
+    if (still)
+        dlclose(still);
+    return still != NULL;
+}
+
+static void resource_uri(char *uri, size_t size, const char *folder)
+{
+    snprintf(uri, size, "file://%s/resources", folder);
+}
+#endif
 
 #define MAX_FMUS 8
 #define MAX_ITEMS 256
@@ -344,15 +412,15 @@ static int record(Plan *p, double time)
 static int load(Plan *p, Fmu *m)
 {
     char path[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", m->folder, m->identifier);
-    m->lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    snprintf(path, sizeof path, BINARY, m->folder, m->identifier);
+    m->lib = lib_open(path);
     if (!m->lib) {
-        say("cannot load %s: %s", path, dlerror());
+        say("cannot load %s: %s", path, lib_error());
         p->status = 2;
         return 0;
     }
 #define GET(field, symbol)                                                                  \
-    if (!(*(void **)&m->field = dlsym(m->lib, #symbol))) {                                   \
+    if (!(*(void **)&m->field = lib_symbol(m->lib, #symbol))) {                              \
         say("%s has no %s", path, #symbol);                                                  \
         p->status = 2;                                                                      \
         return 0;                                                                           \
@@ -383,13 +451,13 @@ static void run(Plan *p)
         if (!load(p, m))
             break;
         char uri[4200];
-        snprintf(uri, sizeof uri, "file://%s/resources", m->folder);
+        resource_uri(uri, sizeof uri, m->folder);
         m->c = m->instantiate(m->name, fmi2CoSimulation, m->guid, uri, &callbacks, fmi2False,
                               p->logging ? fmi2True : fmi2False);
         if (!m->c) {
             say("%s: fmi2Instantiate returned NULL", m->name);
             p->status = 2;
-            dlclose(m->lib);
+            lib_close(m->lib);
             break;
         }
     }
@@ -442,30 +510,31 @@ static void run(Plan *p)
             ok(p, m, "fmi2Terminate", m->terminate(m->c));
         m->freeInstance(m->c);
         m->c = NULL;
-        if (dlclose(m->lib) != 0)
-            say("dlclose of %s failed: %s", m->identifier, dlerror());
+        if (lib_close(m->lib) != 0)
+            say("dlclose of %s failed: %s", m->identifier, lib_error());
         m->lib = NULL;
         char path[4096];
-        snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", m->folder, m->identifier);
-        void *still = dlopen(path, RTLD_NOW | RTLD_NOLOAD);
-        if (still) {
+        snprintf(path, sizeof path, BINARY, m->folder, m->identifier);
+        if (lib_still_loaded(path))
             p->still_loaded++;
-            dlclose(still);
-        }
     }
     p->runs++;
     if (!good && !p->status)
         p->status = 2;
 }
 
+#ifndef _WIN32
 static pthread_barrier_t barrier;
+#endif
 
 static void *job(void *arg)
 {
     Plan *p = arg;
     char *first = NULL;
     size_t first_length = 0;
+#ifndef _WIN32
     pthread_barrier_wait(&barrier);
+#endif
     for (int r = 0; r < repeat && !p->status; r++) {
         run(p);
         if (p->status)
@@ -507,8 +576,14 @@ int main(int argc, char **argv)
         say("usage: %s [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
+#ifdef _WIN32
+    if (threads) {
+        say("--threads is not available in the Windows build of this host");
+        return 1;
+    }
+#endif
     Plan *plans = calloc((size_t)nplans, sizeof *plans);
-    pthread_t *ids = calloc((size_t)nplans, sizeof *ids);
+    Thread *ids = calloc((size_t)nplans, sizeof *ids);
     if (!plans || !ids)
         return 1;
     for (int i = 0; i < nplans; i++) {
@@ -516,21 +591,27 @@ int main(int argc, char **argv)
         plans[i].out = argv[a + 2 * i + 1];
         read_plan(&plans[i]);
     }
+#ifndef _WIN32
     pthread_barrier_init(&barrier, NULL, threads ? (unsigned)nplans : 1);
+#endif
     int status = 0;
     for (int i = 0; i < nplans; i++) {
+#ifndef _WIN32
         if (threads) {
             if (pthread_create(&ids[i], NULL, job, &plans[i]) != 0) {
                 say("cannot start a thread");
                 return 1;
             }
-        } else {
-            job(&plans[i]);
+            continue;
         }
+#endif
+        job(&plans[i]);
     }
     for (int i = 0; i < nplans; i++) {
+#ifndef _WIN32
         if (threads)
             pthread_join(ids[i], NULL);
+#endif
         if (plans[i].status > status)
             status = plans[i].status;
         free(plans[i].result);

@@ -1,0 +1,152 @@
+"""The FMUs' Windows front end (binaries/win64/<model>.dll) under wine, with the official
+Windows embeddable CPython named by WALLMO_PYTHON_LIBRARY.
+
+The native test host (tests/native/wallmo_host.c) is cross-compiled for Windows with zig and
+runs the same plan as its Linux build; the results must agree within 1e-9 relative (wine's
+C library computes some functions differently from glibc).  Skipped, with the reason, where
+wine or zig is missing (Debian: ``apt-get install -y --no-install-recommends wine64``).  See
+tests/native/wine.py for the download of the embeddable CPython and wine's needs.
+"""
+from __future__ import annotations
+
+import csv
+import shutil
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from tests.native import host, wine as winelib
+from wallmo.system import fmi_status
+
+WINE64 = winelib.wine()
+pytestmark = [
+    pytest.mark.skipif(WINE64 is None, reason="wine is not installed (apt-get install -y "
+                       "--no-install-recommends wine64): the Windows front end cannot be run"),
+    pytest.mark.skipif(fmi_status.windows_compiler() is None,
+                       reason="no zig (ziglang package) to build the Windows front end and host"),
+]
+#: Relative agreement of the wine and the Linux run (wine's libm is not glibc's).
+REL = 1e-9
+
+
+@pytest.fixture(scope="module")
+def wine(tmp_path_factory):
+    """A warm wine (its prefix in the cache folder, made once) for this module's runs."""
+    prefix = winelib.cache_folder() / "wineprefix"
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    w = winelib.Wine(WINE64, prefix)
+    w.start()
+    yield w
+    w.stop()
+
+
+@pytest.fixture(scope="module")
+def python_dll(tmp_path_factory) -> Path:
+    """The embeddable CPython's DLL in a copy of its folder without its python311._pth: that
+    file alone would make CPython ignore PYTHONHOME and PYTHONPATH, and the front end's own
+    settings (Py_IgnoreEnvironmentFlag, the home in the DLL's folder) are what is tested."""
+    dll = winelib.embeddable_python()
+    copy = tmp_path_factory.mktemp("embed") / dll.parent.name
+    shutil.copytree(dll.parent, copy, ignore=shutil.ignore_patterns("*._pth"))
+    return copy / dll.name
+
+
+@pytest.fixture(scope="module")
+def hosts(tmp_path_factory) -> tuple[Path, Path]:
+    """The native host built for Linux and for Windows."""
+    folder = tmp_path_factory.mktemp("hosts")
+    return host.compile_host(folder / "wallmo_host"), winelib.compile_windows_host(folder / "wallmo_host.exe")
+
+
+def read_result(path: Path) -> tuple[list[str], list[list[float]]]:
+    with path.open(newline="") as f:
+        rows = list(csv.reader(f))
+    return rows[0], [[float(x) for x in row] for row in rows[1:]]
+
+
+def max_relative_difference(a: list[list[float]], b: list[list[float]]) -> float:
+    """Largest |x - y| / max(|x|, |y|) over the values that differ (0 where all agree)."""
+    worst = 0.0
+    for ra, rb in zip(a, b, strict=True):
+        for x, y in zip(ra, rb, strict=True):
+            if x != y:
+                worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+    return worst
+
+
+def test_the_fmus_ship_the_front_end_for_windows(built):
+    """binaries/win64/<model>.dll is the front end (it imports no python3.dll itself, and it
+    names pythonfmu's DLL beside it), and pythonfmu's DLL is there as <model>_pythonfmu.dll."""
+    for model in ("WallMoJoystick", "WallMoPlant", "WallMoController"):
+        with zipfile.ZipFile(built[model]) as z:
+            front = z.read(f"binaries/win64/{model}.dll")
+            inner = z.read(f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}")
+        assert front[:2] == b"MZ" and inner[:2] == b"MZ"
+        assert b"python3.dll" in inner and fmi_status.INNER_SUFFIX_WIN64.encode() in front
+        assert b"WALLMO_PYTHON_LIBRARY" in front and b"WALLMO_PYTHON_LIBRARY" not in inner
+
+
+@pytest.mark.parametrize("model", ["WallMoJoystick", "WallMoPlant"])
+def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hosts, tmp_path, model):
+    """The model alone on a stretch of its reference case: the Windows host under wine, whose
+    FMU starts the embeddable CPython, gives the Linux host's result within 1e-9 relative.
+    The host's environment also names a PYTHONHOME and a PYTHONPATH whose json module raises:
+    the CPython the front end starts must ignore both."""
+    linux_host, windows_host = hosts
+    poisoned = tmp_path / "poisoned"
+    poisoned.mkdir()
+    (poisoned / "json.py").write_text("raise ImportError('PYTHONPATH was read')\n")
+    steps = 40 if model == "WallMoPlant" else None
+    plan = host.alone_plan(model, built[model], tmp_path / "fmu", tmp_path / "plan.txt", steps=steps, logging=True)
+    linux = host.run(linux_host, plan, tmp_path / "linux.csv", cwd=tmp_path)
+    assert linux.returncode == 0, linux.stderr
+    wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
+    env = {fmi_status.PYTHON_ENV: winelib.windows_path(python_dll),
+           "PYTHONHOME": winelib.windows_path(tmp_path / "no_such_home"),
+           "PYTHONPATH": winelib.windows_path(poisoned)}
+    run = wine.run(winelib.windows_path(windows_host), winelib.windows_path(wplan),
+                   winelib.windows_path(tmp_path / "windows.csv"), cwd=tmp_path, env=env)
+    assert run.returncode == 0, (run.returncode, run.stdout[-2000:], run.stderr[-4000:])
+    assert f"started CPython 3.11" in run.stderr and winelib.EMBED_DLL in run.stderr, run.stderr[-2000:]
+    header_l, rows_l = read_result(tmp_path / "linux.csv")
+    header_w, rows_w = read_result(tmp_path / "windows.csv")
+    assert header_w == header_l and len(rows_w) == len(rows_l) > 1
+    worst = max_relative_difference(rows_l, rows_w)
+    print(f"{model}: {len(rows_l)} rows x {len(header_l)} columns, max relative difference {worst:.3g}")
+    assert worst <= REL
+
+
+def test_windows_front_end_refuses_a_bad_parameter_as_linux_does(built, wine, python_dll, hosts, tmp_path):
+    """h_int = 0 (below its minimum): both front ends return fmi2Error from
+    fmi2ExitInitializationMode, where the slave checks it, with the slave's message, as the
+    host reports (pythonfmu's own DLL returns fmi2OK there, and fmi2Discard from the first step)."""
+    linux_host, windows_host = hosts
+    plan = host.alone_plan("WallMoPlant", built["WallMoPlant"], tmp_path / "fmu", tmp_path / "plan.txt", steps=2)
+    m = host.Model(built["WallMoPlant"], tmp_path / "fmu")
+    plan.write_text(plan.read_text() + f"param a {m.ref('h_int')} 0.0\n")
+    linux = host.run(linux_host, plan, tmp_path / "linux.csv", cwd=tmp_path)
+    wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
+    run = wine.run(winelib.windows_path(windows_host), winelib.windows_path(wplan),
+                   winelib.windows_path(tmp_path / "windows.csv"), cwd=tmp_path,
+                   env={fmi_status.PYTHON_ENV: winelib.windows_path(python_dll)})
+    refused = "WallMoPlant: fmi2ExitInitializationMode returned status 3"
+    said = "[Error] WallMoPlant (logStatusError): h_int = 0.0 s is outside the allowed range"
+    for p in (linux, run):
+        assert p.returncode == 2 and refused in p.stderr and said in p.stderr, p.stderr[-3000:]
+        assert "fmi2DoStep" not in p.stderr
+
+
+def test_windows_front_end_says_what_python_it_needs(built, wine, hosts, tmp_path):
+    """No Python in the host and WALLMO_PYTHON_LIBRARY unset: fmi2Instantiate logs one fatal
+    message saying what to set, and returns NULL (no crash)."""
+    _, windows_host = hosts
+    plan = host.alone_plan("WallMoJoystick", built["WallMoJoystick"], tmp_path / "fmu", tmp_path / "plan.txt",
+                           steps=2)
+    wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
+    run = wine.run(winelib.windows_path(windows_host), winelib.windows_path(wplan),
+                   winelib.windows_path(tmp_path / "windows.csv"), cwd=tmp_path)
+    assert run.returncode == 2, run.stderr[-3000:]
+    fatal = [line for line in run.stderr.splitlines() if line.startswith("[Fatal]")]
+    assert len(fatal) == 1 and f"{fmi_status.PYTHON_ENV} is not set" in fatal[0], run.stderr[-3000:]
+    assert "fmi2Instantiate returned NULL" in run.stderr
