@@ -75,3 +75,23 @@ def test_the_recorded_python_is_the_building_interpreters_shared_library():
     lib = fmi_status.build_python_library()
     assert lib is not None and lib.is_file() and lib.name.startswith("libpython3")
     assert Path(sys.base_prefix) in lib.parents or lib.parent.name.endswith("-linux-gnu")
+
+
+def test_without_zig_the_windows_binary_stays_pythonfmus_and_the_build_says_so(monkeypatch, capsys, tmp_path):
+    """No compiler for Windows: each FMU keeps pythonfmu's own DLL as binaries/win64/<model>.dll
+    (nothing named <model>_pythonfmu.dll), and the build says so in one line, once."""
+    import pythonfmu
+
+    from wallmo.system.fmu_build import incremental
+
+    monkeypatch.setattr(fmi_status, "windows_compiler", lambda: None)
+    incremental._say_once.cache_clear()
+    pythonfmu_dll = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
+                     / "pythonfmu-export.dll").read_bytes()
+    for model in ("WallMoJoystick", "WallMoController"):
+        entries = ssp_module.read_zip(fmu_build.build_fmu(model, tmp_path, force=True))
+        assert entries[f"binaries/win64/{model}.dll"] == pythonfmu_dll
+        assert f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}" not in entries
+        assert f"binaries/linux64/{model}{fmi_status.INNER_SUFFIX}" in entries   # Linux is wrapped still
+    assert capsys.readouterr().err.splitlines() == [fmi_status.no_windows_compiler_line()]
+    incremental._say_once.cache_clear()
