@@ -87,9 +87,9 @@ def test_the_fmus_ship_the_front_end_for_windows(built):
         assert b"WALLMO_PYTHON_LIBRARY" in front and b"WALLMO_PYTHON_LIBRARY" not in inner
 
 
-@pytest.mark.parametrize("model", ["WallMoJoystick", "WallMoPlant"])
+@pytest.mark.parametrize("model", ["WallMoJoystick", "WallMoPlant", "WallMoController"])
 def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hosts, tmp_path, model):
-    """The model alone on a stretch of its reference case: the Windows host under wine, whose
+    """The model alone on its reference case: the Windows host under wine, whose
     FMU starts the embeddable CPython, gives the Linux host's result within 1e-9 relative.
     The host's environment also names a PYTHONHOME and a PYTHONPATH whose json module raises:
     the CPython the front end starts must ignore both."""
@@ -97,8 +97,7 @@ def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hos
     poisoned = tmp_path / "poisoned"
     poisoned.mkdir()
     (poisoned / "json.py").write_text("raise ImportError('PYTHONPATH was read')\n")
-    steps = 40 if model == "WallMoPlant" else None
-    plan = host.alone_plan(model, built[model], tmp_path / "fmu", tmp_path / "plan.txt", steps=steps, logging=True)
+    plan = host.alone_plan(model, built[model], tmp_path / "fmu", tmp_path / "plan.txt", logging=True)
     linux = host.run(linux_host, plan, tmp_path / "linux.csv", cwd=tmp_path)
     assert linux.returncode == 0, linux.stderr
     wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
@@ -108,7 +107,7 @@ def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hos
     run = wine.run(winelib.windows_path(windows_host), winelib.windows_path(wplan),
                    winelib.windows_path(tmp_path / "windows.csv"), cwd=tmp_path, env=env)
     assert run.returncode == 0, (run.returncode, run.stdout[-2000:], run.stderr[-4000:])
-    assert f"started CPython 3.11" in run.stderr and winelib.EMBED_DLL in run.stderr, run.stderr[-2000:]
+    assert "started CPython 3.11" in run.stderr and winelib.EMBED_DLL in run.stderr, run.stderr[-2000:]
     header_l, rows_l = read_result(tmp_path / "linux.csv")
     header_w, rows_w = read_result(tmp_path / "windows.csv")
     assert header_w == header_l and len(rows_w) == len(rows_l) > 1
