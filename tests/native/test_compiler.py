@@ -95,3 +95,18 @@ def test_without_zig_the_windows_binary_stays_pythonfmus_and_the_build_says_so(m
         assert f"binaries/linux64/{model}{fmi_status.INNER_SUFFIX}" in entries   # Linux is wrapped still
     assert capsys.readouterr().err.splitlines() == [fmi_status.no_windows_compiler_line()]
     incremental._say_once.cache_clear()
+
+
+def test_the_fmus_ship_the_front_end_for_windows(built):
+    """binaries/win64/<model>.dll is the front end (a DLL that knows WALLMO_PYTHON_LIBRARY and
+    names pythonfmu's DLL beside it), and pythonfmu's own DLL is <model>_pythonfmu.dll."""
+    import pythonfmu
+
+    pythonfmu_dll = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
+                     / "pythonfmu-export.dll").read_bytes()
+    for model in MODELS:
+        entries = ssp_module.read_zip(built[model])
+        front = entries[f"binaries/win64/{model}.dll"]
+        inner = entries[f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}"]
+        assert inner == pythonfmu_dll and front[:2] == b"MZ"
+        assert fmi_status.INNER_SUFFIX_WIN64.encode() in front and fmi_status.PYTHON_ENV.encode() in front

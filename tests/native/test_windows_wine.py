@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import csv
 import shutil
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -31,9 +30,10 @@ REL = 1e-9
 
 
 @pytest.fixture(scope="module")
-def wine(tmp_path_factory):
-    """A warm wine (its prefix in the cache folder, made once) for this module's runs."""
-    prefix = winelib.cache_folder() / "wineprefix"
+def wine(worker_id):
+    """A warm wine for this module's runs, its prefix in the cache folder (made once), one per
+    pytest-xdist worker: a worker's wineserver -k at its end must not stop another's wine."""
+    prefix = winelib.cache_folder() / f"wineprefix-{worker_id}"
     prefix.parent.mkdir(parents=True, exist_ok=True)
     w = winelib.Wine(WINE64, prefix)
     w.start()
@@ -73,18 +73,6 @@ def max_relative_difference(a: list[list[float]], b: list[list[float]]) -> float
             if x != y:
                 worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
     return worst
-
-
-def test_the_fmus_ship_the_front_end_for_windows(built):
-    """binaries/win64/<model>.dll is the front end (it imports no python3.dll itself, and it
-    names pythonfmu's DLL beside it), and pythonfmu's DLL is there as <model>_pythonfmu.dll."""
-    for model in ("WallMoJoystick", "WallMoPlant", "WallMoController"):
-        with zipfile.ZipFile(built[model]) as z:
-            front = z.read(f"binaries/win64/{model}.dll")
-            inner = z.read(f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}")
-        assert front[:2] == b"MZ" and inner[:2] == b"MZ"
-        assert b"python3.dll" in inner and fmi_status.INNER_SUFFIX_WIN64.encode() in front
-        assert b"WALLMO_PYTHON_LIBRARY" in front and b"WALLMO_PYTHON_LIBRARY" not in inner
 
 
 @pytest.mark.parametrize("model", ["WallMoJoystick", "WallMoPlant", "WallMoController"])
