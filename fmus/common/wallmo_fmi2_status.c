@@ -1,11 +1,14 @@
-/* FMI 2.0 status front end of the WallMo FMUs (Linux).
+/* FMI 2.0 status front end of the WallMo FMUs (Linux and Windows).
 
    pythonfmu 0.7.0's export library can only return fmi2OK, fmi2Discard (do_step
    returned False) or fmi2Fatal (any Python exception, after which its
    fmi2FreeInstance frees the Python objects a second time).  FMI 2.0 wants
    fmi2Error for a bad input or parameter, so build_fmus.py ships this library
    as binaries/linux64/<model>.so and pythonfmu's as <model>_pythonfmu.so beside
-   it.  Every FMI call is forwarded unchanged, with one rule added:
+   it, and on Windows as binaries/win64/<model>.dll with <model>_pythonfmu.dll
+   beside it (the same source, cross-compiled with zig: only the platform layer
+   below and the search for CPython differ).  Every FMI call is forwarded
+   unchanged, with one rule added:
 
        a call during which the slave logged a message with status fmi2Error
        or fmi2Fatal returns at least fmi2Error.
@@ -20,7 +23,9 @@
 
    pythonfmu's library calls CPython but does not link libpython: it only loads
    in a process that already has libpython's symbols.  Before loading it, the
-   front end makes them available (find_python, start_python):
+   front end makes them available (find_python, start_python; on Windows, where
+   pythonfmu's DLL imports python3.dll instead, see "finding and starting CPython
+   on Windows"):
 
      1. a host that already has an interpreter (fmpy, libcosimpy, any Python
         process, or another WallMo FMU loaded earlier): that one is used;
@@ -57,7 +62,9 @@
    fmi2Error (the slave reported an error) puts the instance in the error
    state, and fmi2Fatal in the fatal state.  The value references come from
    the FMU's own modelDescription.xml, compiled in as wallmo_fmi2_variables.h
-   by the build (wallmo.system.fmi_status.variables_header).
+   by the build (wallmo.system.fmi_status.variables_header).  Each instance
+   keeps the FMU states it handed out, and a state function given any other
+   pointer refuses it before reading through it.
 */
 #define _GNU_SOURCE
 #ifdef _WIN32
