@@ -237,6 +237,17 @@ def test_ctrl_c_in_a_compare(built, tmp_path, phase):
     assert not (tmp_path / "out" / "summary.json").exists()
 
 
+@pytest.mark.parametrize("phase", ["parse", "step"])
+def test_ctrl_c_in_the_study(built, tmp_path, phase):
+    """The study's first SSP run interrupted: no report is written (docs/ of the checkout untouched)."""
+    interrupted_at(phase, tmp_path, "study", "--ssp", str(built["ssp"]), "--out", str(tmp_path / "docs"))
+    assert not (tmp_path / "docs" / "results.md").exists()
+
+
+def test_ctrl_c_in_wallmo_build(tmp_path):
+    interrupted_at("build", tmp_path, "build")
+
+
 def test_ctrl_c_in_a_python_program_that_runs_the_ssp(built, tmp_path):
     """A Python program calling wallmo.run keeps its own handler: a SIGINT inside an FMU's
     fmi2Instantiate reaches it as KeyboardInterrupt from wallmo.run, not as a failed FMU."""
