@@ -6,6 +6,7 @@ Read from the sources (ast), so a lazy import inside a function counts as much a
 from __future__ import annotations
 
 import ast
+import functools
 import sys
 from pathlib import Path
 
@@ -25,8 +26,12 @@ LOAD_BY_PATH = {"spec_from_file_location", "SourceFileLoader", "SourcelessFileLo
                 "run_module", "exec", "execfile"}
 
 
+# Parsed once per process: every parametrized case reads the whole package's trees, and
+# parsing it again for each of the ~90 cases made this file take tens of seconds.  The trees
+# are only read, never changed, so sharing them changes no result.
+@functools.cache
 def modules(folder: Path = PACKAGE) -> dict[str, ast.Module]:
-    """Relative path -> parsed module of every .py file of the package."""
+    """Relative path -> parsed module of every .py file of the package (parsed once)."""
     return {p.relative_to(folder).as_posix(): ast.parse(p.read_bytes(), str(p))
             for p in sorted(folder.rglob("*.py"))}
 
