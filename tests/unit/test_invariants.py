@@ -16,13 +16,14 @@ ones.  Invariants, at every 1 ms sample:
 * the applied efforts never exceed their limits;
 * nothing is NaN.
 
-The default suite runs 200 cases on the core simulation (wallmo.simulate's loop)
-and 8 on the three FMUs (tests/fmu/test_invariants.py); ``-m long`` runs 2000 more
-on the core.
+The default suite runs 50 cases on the core simulation (wallmo.simulate's loop)
+and 12 on the three FMUs (tests/fmu/test_invariants.py); ``-m long`` runs 2000 on the
+core, among them the default's 50 (test_the_default_sample_is_part_of_the_long_one).
 """
 from __future__ import annotations
 
 import random
+import sys
 
 import numpy as np
 import pytest
@@ -123,10 +124,36 @@ def sample(n: int) -> None:
     CLEARANCE["core"] = np.minimum(clearance, c)
 
 
+#: Cases of the default test and of the long one.
+DEFAULT_CASES = 50
+LONG_CASES = 2000
+
+
 def test_random_sessions_keep_the_limits():
-    sample(200)
+    """50 sessions (about 0.3 s of simulation each); the full sample of 2000, which contains
+    these 50, is test_random_sessions_keep_the_limits_long."""
+    sample(DEFAULT_CASES)
 
 
 @pytest.mark.long
 def test_random_sessions_keep_the_limits_long():
-    sample(2000)
+    """The full sample: 2000 sessions, the default test_random_sessions_keep_the_limits's 50 among them."""
+    sample(LONG_CASES)
+
+
+@pytest.mark.long
+def test_the_default_sample_is_part_of_the_long_one(monkeypatch):
+    """Every session of the default test is one of the long test's: hypothesis's derandomized
+    draws for a smaller max_examples are a subset of a larger one's (in another order, so not a
+    prefix), which this checks rather than assumes.  The cases are recorded, not simulated, through
+    the very sample() the tests call: hypothesis seeds a derandomized run from the source of the
+    decorated function, so a copy of it would draw other cases."""
+    drawn: list[str] = []
+    monkeypatch.setattr(sys.modules[__name__], "one_case", lambda case: drawn.append(draw(case)[2]))
+    sample(DEFAULT_CASES)
+    default = drawn[:]
+    drawn.clear()
+    sample(LONG_CASES)
+    assert len(default) == DEFAULT_CASES and len(drawn) == LONG_CASES
+    missing = set(default) - set(drawn)
+    assert not missing, f"{len(missing)} default sessions not in the long sample: {sorted(missing)[:3]}"
