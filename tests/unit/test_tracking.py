@@ -14,7 +14,8 @@ tests/system/test_saturation.py).  Every case runs the nominal and the robust st
 
 Targets that the measurements miss are strict xfails that say by how much (the reasons below).
 
-The default suite runs the first 200 cases, ``-m long`` the first 2000.  The before/after table against the
+The default suite runs the first 40 cases and the hardest of the first 2000 (DEFAULT_CASES), ``-m long``
+the first 2000, which contain them.  The before/after table against the
 communication step is in docs/results.md (``wallmo study``).
 """
 from __future__ import annotations
@@ -45,18 +46,33 @@ SEED = 2017
 
 
 def draw_cases(n: int, seed: int = SEED):
-    """n cases: (seeded Random for the start pose, payload [kg], primitive, direction, released,
+    """n cases: (seed of the start pose's Random, payload [kg], primitive, direction, released,
     ramp [s], hold [s]).  The stick ramps no faster than the joystick's rule (50 /s)."""
     rng = random.Random(seed)
     for _ in range(n):
-        yield (random.Random(rng.getrandbits(32)), rng.uniform(*PAYLOAD_RANGE), rng.choice(PRIMITIVES),
+        yield (rng.getrandbits(32), rng.uniform(*PAYLOAD_RANGE), rng.choice(PRIMITIVES),
                rng.choice((1.0, -1.0)), rng.random() < 0.5, rng.uniform(0.02, 0.2), rng.uniform(0.001, 0.2))
 
 
+#: The long tests' cases, drawn once (cheap: a few random numbers each).
+LONG_N = 2000
+CASES = tuple(draw_cases(LONG_N))
+#: The default tests' cases: the first 40, and those of the first 2000 that came nearest a target
+#: (measured): the robust strategy's largest errors (33: 0.3836 mm, 197: 0.2827 mm, 809: 0.4040 mm)
+#: and most leader switches (97, 108: 4 in a second), the largest unsaturated errors that meet the
+#: target (robust: 124, 386, 889, 0.0685-0.0780 mm; nominal: 138, 175, 1748, 0.0624-0.0883 mm) and
+#: the robust cases that once missed it (687, 1294).  Nominal's case 1423, the one miss (0.1244 mm),
+#: is the long xfail's.
+DEFAULT_CASES = tuple(range(40)) + (97, 108, 124, 138, 175, 197, 386, 687, 809, 889, 1294, 1748)
+LONG_CASES = tuple(range(LONG_N))
+#: What the default tests ran before the hard cases were picked, kept as a long test's sample.
+FIRST_200 = tuple(range(200))
+
+
 def scenario(case) -> tuple[scenarios.Scenario, str]:
-    rng, payload, prim, alpha, released, ramp, hold = case
+    seed, payload, prim, alpha, released, ramp, hold = case
     mode = PRIMITIVES.index(prim) + 1
-    q0 = random_start(rng)
+    q0 = random_start(random.Random(seed))
     sc = scenarios.get(prim, q0=q0, payload=payload, s_max=FAST_S_MAX[mode - 1], ramp=ramp,
                        alpha=alpha, hold=hold if released else None, stop_time=DURATION)
     label = (f"{prim} {'+' if alpha > 0 else '-'} {'released' if released else 'held'}, "
@@ -73,9 +89,17 @@ def figures(r) -> dict:
 
 
 @functools.lru_cache(maxsize=None)
-def sample(n: int) -> tuple[dict, list[str]]:
-    """Run the first n cases of draw_cases; ({strategy: [figures]}, the robust cases above the switch target,
-    the unsaturated cases above UNSATURATED_MM).
+def case_figures(k: int) -> dict:
+    """{strategy: figures} of case k of CASES (cached: the default tests' cases are among the long
+    tests', and each case is simulated once per process)."""
+    sc, _ = scenario(CASES[k])
+    return {strategy: figures(simulate_scenario(sc, strategy)) for strategy in ("nominal", "robust")}
+
+
+@functools.lru_cache(maxsize=None)
+def sample(ks: tuple[int, ...]) -> tuple[dict, list[str], list[str], list[str]]:
+    """Run the cases ks of CASES; ({strategy: [figures]}, the robust cases above the switch target,
+    the unsaturated cases above UNSATURATED_MM, the robust cases above ROBUST_MM or at an end stop).
 
     Every target is counted over all cases (each failing case printed with what reproduces it)
     and checked by its own test, so that one run of the cases serves them all.
@@ -86,10 +110,10 @@ def sample(n: int) -> tuple[dict, list[str]]:
     robust_off: list[str] = []
 
     def body(k, case):
-        sc, label = scenario(case)
+        _, label = scenario(case)
         label = f"case {k}: {label}"
         for strategy in seen:
-            f = figures(simulate_scenario(sc, strategy))
+            f = case_figures(k)[strategy]
             seen[strategy].append(f)
             if not f["saturated"] and f["error_mm"] > UNSATURATED_MM:
                 off_path.append(f"{strategy}, {label}: {f['error_mm']:.4f} mm")
@@ -99,8 +123,8 @@ def sample(n: int) -> tuple[dict, list[str]]:
                 if f["switches_per_s"] > SWITCHES_PER_S:
                     switching.append(f"{label}: {f['switches_per_s']} switches in a second")
 
-    for k, case in enumerate(draw_cases(n)):
-        body(k, case)
+    for k in ks:
+        body(k, CASES[k])
     for strategy, rows in seen.items():
         free = [f["error_mm"] for f in rows if not f["saturated"]]
         print(f"{strategy}: {len(rows)} cases, {len(free)} unsaturated (max path error "
@@ -116,30 +140,34 @@ def sample(n: int) -> tuple[dict, list[str]]:
     return seen, switching, off_path, robust_off
 
 
-def check_robust(n: int) -> None:
-    robust_off = sample(n)[3]
+def check_robust(ks: tuple[int, ...]) -> None:
+    robust_off = sample(ks)[3]
     assert not robust_off, robust_off
 
 
-def check_tracking(n: int) -> None:
-    seen, _, off_path, _ = sample(n)
+def check_tracking(ks: tuple[int, ...]) -> None:
+    seen, _, off_path, _ = sample(ks)
     for strategy, rows in seen.items():
         # the unsaturated bound must have been tested, not only stated
         free = [f for f in rows if not f["saturated"]]
-        assert len(free) >= n // 40, f"{strategy}: only {len(free)} unsaturated cases of {len(rows)}"
+        assert len(free) >= len(ks) // 40, f"{strategy}: only {len(free)} unsaturated cases of {len(rows)}"
     assert not off_path, off_path
 
 
 def test_random_poses_track_at_full_stick_speed():
-    check_tracking(200)
+    """DEFAULT_CASES; the first 200 are test_random_poses_track_at_full_stick_speed_first_200's,
+    the first 2000 test_random_poses_track_at_full_stick_speed_long's."""
+    check_tracking(DEFAULT_CASES)
 
 
 def test_random_poses_robust_within_0_5_mm_and_no_end_stop():
-    check_robust(200)
+    """DEFAULT_CASES; the first 2000 are test_random_poses_robust_within_0_5_mm_and_no_end_stop_long's."""
+    check_robust(DEFAULT_CASES)
 
 
 def test_random_poses_robust_switches_at_most_5_per_s():
-    assert not sample(200)[1]
+    """DEFAULT_CASES; the first 2000 are test_random_poses_robust_switches_at_most_5_per_s_long's."""
+    assert not sample(DEFAULT_CASES)[1]
 
 
 UNSATURATED_LONG_REASON = (
@@ -154,16 +182,28 @@ def test_random_poses_robust_within_0_5_mm_and_no_end_stop_long():
     """Measured: 0.4040 mm worst (case 809, Slide - held at 101.9 kg; case 33, Slide - held at 54.9 kg,
     which saturates joints 1 and 3 throughout, 0.3836 mm; 0.4501 mm before the first sample at rest
     identified, rho was 0.995 and the guards' shares followed the model's error, 0.300 mm before the
-    arm model's bound), no end stop."""
-    check_robust(2000)
+    arm model's bound), no end stop.  The default test_random_poses_robust_within_0_5_mm_and_no_end_stop
+    runs DEFAULT_CASES of these."""
+    check_robust(LONG_CASES)
 
 
 @pytest.mark.long
 @pytest.mark.xfail(strict=True, reason=UNSATURATED_LONG_REASON)
 def test_random_poses_track_at_full_stick_speed_long():
-    check_tracking(2000)
+    """The first 2000 cases; the default test_random_poses_track_at_full_stick_speed runs DEFAULT_CASES."""
+    check_tracking(LONG_CASES)
+
+
+@pytest.mark.long
+def test_random_poses_track_at_full_stick_speed_first_200():
+    """The first 200 cases, where every unsaturated case meets the target (nominal within 0.0749 mm,
+    case 138; robust within 0.0685 mm, case 124): the xfail over 2000 above would not notice a
+    new miss among them.  The default test_random_poses_track_at_full_stick_speed runs DEFAULT_CASES."""
+    check_tracking(FIRST_200)
 
 
 @pytest.mark.long
 def test_random_poses_robust_switches_at_most_5_per_s_long():
-    assert not sample(2000)[1]
+    """The first 2000 cases (at most 4 switches in a second, first in case 97); the default
+    test_random_poses_robust_switches_at_most_5_per_s runs DEFAULT_CASES."""
+    assert not sample(LONG_CASES)[1]
