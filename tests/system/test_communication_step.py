@@ -14,7 +14,7 @@ import shutil
 import numpy as np
 import pytest
 from fmpy import extract
-from fmpy.ssp.simulation import add_path, do_step, free_fmu, instantiate_fmu, simulate_ssp
+from fmpy.ssp.simulation import add_path, free_fmu, instantiate_fmu, simulate_ssp
 from fmpy.ssp.ssd import find_components, find_connectors, get_connections, read_ssd
 
 from wallmo import scenarios
@@ -25,6 +25,43 @@ from wallmo.system.ssp import fmpy_parameter_set
 STEPS = (0.25e-3, 0.5e-3, 0.75e-3, 1e-3, 2e-3)
 COMMON = 6e-3            #: every step of STEPS divides it
 COMPARED = ("q1", "q2", "q3", "x", "y", "theta")
+
+
+class BatchedStep:
+    """fmpy.ssp.simulation.do_step for one component with the inputs set and the outputs read
+    one call per type instead of one per variable (fmpy's per-variable calls took half of a run's
+    time).  The same conversions as fmpy's set_value/get_value, so the same values: the master
+    below is fmpy's bit for bit (test_master_with_steps_from_a_list_is_fmpys_master,
+    test_install_runs_are_fmpys_simulate_ssp_long)."""
+
+    def __init__(self, component):
+        self.fmu = component.fmu
+        self.ins: dict[str, tuple[list, list]] = {}
+        self.outs: dict[str, tuple[list, list]] = {}
+        for c in component.connectors:
+            v = component.variables[c.name]
+            kind = "Integer" if v.type == "Enumeration" else v.type
+            if kind not in ("Real", "Integer", "Boolean"):
+                raise TypeError(f"unsupported type {v.type} of {c.name}")
+            vrs, cons = (self.ins if c.kind == "input" else self.outs).setdefault(kind, ([], []))
+            vrs.append(v.valueReference)
+            cons.append(c)
+
+    def __call__(self, time: float, h: float) -> None:
+        f = self.fmu
+        for kind, (vrs, cons) in self.ins.items():
+            if kind == "Real":
+                f.setReal(vrs, [float(c.value) for c in cons])
+            elif kind == "Integer":
+                f.setInteger(vrs, [int(c.value) for c in cons])
+            else:
+                f.setBoolean(vrs, [c.value != 0.0 for c in cons])
+        f.doStep(currentCommunicationPoint=time, communicationStepSize=h)
+        for kind, (vrs, cons) in self.outs.items():
+            values = (f.getReal(vrs) if kind == "Real" else f.getInteger(vrs) if kind == "Integer"
+                      else [b != 0 for b in f.getBoolean(vrs)])
+            for c, value in zip(cons, values):
+                c.value = value
 
 
 def simulate_ssp_steps(ssp, steps, parameter_set=None) -> np.ndarray:
@@ -43,10 +80,11 @@ def simulate_ssp_steps(ssp, steps, parameter_set=None) -> np.ndarray:
             connector.value = 0.0
         for component in components:
             instantiate_fmu(component, unzipdir, 0.0, None, parameter_set)
+        stepping = [BatchedStep(component) for component in components]
         time, rows = 0.0, []
         for h in steps:
-            for component in components:
-                do_step(component, time, h)
+            for step in stepping:
+                step(time, h)
             for start, end in connections:
                 end.value = start.value
             rows.append((time, *(c.value for c in connectors)))
@@ -66,6 +104,12 @@ def fixed_step_run(ssp, h: float, stop_time: float, values: dict | None = None) 
     n = round(stop_time / h)
     ps = None if values is None else fmpy_parameter_set(values)
     return align_fmpy(simulate_ssp(str(ssp), stop_time=(n - 0.5) * h, step_size=h, parameter_set=ps), h)
+
+
+def fixed_step_steps(ssp, h: float, stop_time: float) -> np.ndarray:
+    """fixed_step_run (FMU defaults) through simulate_ssp_steps: the same result bit for bit
+    (test_install_runs_are_fmpys_simulate_ssp_long), in about half the time."""
+    return align_fmpy(simulate_ssp_steps(ssp, [h] * round(stop_time / h)), h)
 
 
 def at_common_points(data: np.ndarray, h: float) -> np.ndarray:
@@ -92,8 +136,9 @@ def distance(values: np.ndarray, times: np.ndarray, ref: np.ndarray, f: str) -> 
 
 @pytest.fixture(scope="module")
 def install_runs(built):
-    """The bare SSP (FMU defaults: install, nominal, h_int 1 ms) at every step of STEPS."""
-    return {h: fixed_step_run(built["ssp"], h, 5.802) for h in STEPS}
+    """The bare SSP (FMU defaults: install, nominal, h_int 1 ms) at every step of STEPS, fmpy's
+    master stepped by the test's (fixed_step_steps)."""
+    return {h: fixed_step_steps(built["ssp"], h, 5.802) for h in STEPS}
 
 
 def orders(runs: dict, f: str) -> tuple[list[float], list[float]]:
@@ -104,7 +149,8 @@ def orders(runs: dict, f: str) -> tuple[list[float], list[float]]:
 
 
 def test_master_with_steps_from_a_list_is_fmpys_master(built):
-    """At a constant step the test's master gives fmpy's simulate_ssp bit for bit."""
+    """At a constant step the test's master gives fmpy's simulate_ssp bit for bit (0.1 s of a
+    Lift here; the install runs of every step in STEPS: test_install_runs_are_fmpys_simulate_ssp_long)."""
     values = parameter_values("lift", "paper")
     ref = simulate_ssp(str(built["ssp"]), stop_time=0.0995, step_size=1e-3,
                        parameter_set=fmpy_parameter_set(values))
@@ -129,6 +175,18 @@ def test_bare_ssp_runs_at_every_step_and_converges_first_order(install_runs):
         assert all(0.95 <= v <= 1.05 for v in p), (f, p)
         assert e[0.75e-3] / e[1e-3] == pytest.approx(2 / 3, abs=0.01), f
     assert max(orders(install_runs, "y")[0]) < 0.1e-3      # 2 ms against 1 ms: 0.05 mm on the tool
+
+
+@pytest.mark.long
+def test_install_runs_are_fmpys_simulate_ssp_long(built, install_runs):
+    """The install runs at every step of STEPS, made by the test's master, are fmpy's
+    simulate_ssp's bit for bit (the default test_master_with_steps_from_a_list_is_fmpys_master
+    checks 0.1 s of a Lift)."""
+    for h, run in install_runs.items():
+        ref = fixed_step_run(built["ssp"], h, 5.802)
+        assert run.dtype == ref.dtype and len(run) == len(ref), h
+        for name in ref.dtype.names:
+            assert np.array_equal(run[name], ref[name]), (h, name)
 
 
 def test_saturated_lift_converges_in_the_step(built):
