@@ -17,9 +17,12 @@ imported on first use.
 """
 import importlib
 
-#: The Python API of runs on the SSP (:mod:`wallmo.api`).
-API = ("run", "compare", "check_fmu", "Result", "RunError", "RunFailed", "path_error", "targets",
-       "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values")
+#: The Python API of runs on the SSP (:mod:`wallmo.api`): its ``__all__`` but FIELDS and UNITS,
+#: which come from the lighter :mod:`wallmo.signals`.
+API = ("MASTERS", "run", "compare", "check_fmu", "Result", "RunError", "RunFailed", "path_error", "targets",
+       "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values", "summary_json")
+#: Submodules reachable as attributes after a bare ``import wallmo`` (imported on first use).
+SUBMODULES = ("api",)
 
 #: Every exported name and the module it comes from, imported on first use: importing wallmo
 #: itself loads nothing (not numpy, not fmpy), so that the ``wallmo`` command takes Ctrl-C
@@ -34,8 +37,10 @@ __version__ = "0.1.0"
 def __getattr__(name: str):
     if name in EXPORTS:
         return getattr(importlib.import_module(f".{EXPORTS[name]}", __name__), name)
+    if name in SUBMODULES:
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'wallmo' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(EXPORTS))
+    return sorted(set(globals()) | set(EXPORTS) | set(SUBMODULES))

@@ -26,11 +26,12 @@ import numpy as np
 from . import analysis, scenarios
 from .controller import STRATEGY_IDS
 from .params import DEFAULT, RobotParams
+from .signals import FIELDS, UNITS
 from .system.run import Run, RunError
 
-__all__ = ["MASTERS", "Result", "RunError", "RunFailed", "run", "compare", "check_fmu", "path_error",
-           "targets", "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values",
-           "summary_json"]
+__all__ = ["MASTERS", "FIELDS", "UNITS", "Result", "RunError", "RunFailed", "run", "compare", "check_fmu",
+           "path_error", "targets", "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time",
+           "nan_values", "summary_json"]
 
 #: The co-simulation masters a run can use.
 MASTERS = ("fmpy", "libcosim")
@@ -74,13 +75,13 @@ class RunFailed(RunError):
     """A run that failed part way (e.g. a component returned fmi2Error): ``result`` holds what it
     completed, with ``result.error`` the one-line reason."""
 
-    def __init__(self, message: str, result: Result):
-        super().__init__(message, result.data)
+    def __init__(self, message: str, result: Result, detail: str = ""):
+        super().__init__(message, result.data, detail)
         self.result = result
 
 
 def runner(master: str) -> Callable[..., Run]:
-    """The run function of a master (ValueError for an unknown one, RunError if not installed)."""
+    """The run function of a master (RunError for an unknown one, or one not installed)."""
     if master == "libcosim":
         try:
             import libcosimpy  # noqa: F401
@@ -92,7 +93,7 @@ def runner(master: str) -> Callable[..., Run]:
     if master == "fmpy":
         from .system.run import run_fmpy
         return run_fmpy
-    raise ValueError(f"unknown master {master!r}; known: {', '.join(MASTERS)}")
+    raise RunError(f"master {master!r} is not one of {', '.join(MASTERS)}")
 
 
 def default_ssp() -> Path:
@@ -114,8 +115,9 @@ def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", m
     ``ssp`` defaults to this checkout's build/WallMo.ssp.  ``fmus`` ({"plant" | "controller" |
     "joystick": FMU path}) take those components' places; each is checked against the
     component's interface first (:func:`check_fmu`).  ``progress(k, n)`` is called after step
-    k of n.  Raises RunError (one-line message) if the run cannot start, :class:`RunFailed`
-    (with the completed steps) if it fails part way.
+    k of n.  Raises RunError (one-line message) if the run cannot start (an unknown master,
+    scenario, strategy or component, a bad file, a value a component refuses before the first
+    step), :class:`RunFailed` (with the completed steps) if it fails part way.
     """
     runner_ = runner(master)
     ssp = Path(ssp) if ssp is not None else default_ssp()
@@ -129,7 +131,7 @@ def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", m
         partial = Result(scenario, strategy, master, data, summary,
                          {"scenario": scenario, "strategy": strategy, "master": master,
                           "wallmo_version": wallmo_version(), "error": str(e)}, None, str(e))
-        raise RunFailed(str(e), partial) from None
+        raise RunFailed(str(e), partial, e.detail) from None
     if scenario == "lift":
         record.summary[scenarios.LIFT_TIME[0]] = analysis.lift_time(record.data)
     return Result(scenario, record.strategy, master, record.data, record.summary,
@@ -142,6 +144,9 @@ def compare(scenario: str, strategies: Sequence[str] | None = None, master: str 
             **params: Any) -> dict[str, Result]:
     """{strategy: Result} of ``scenario`` run with each of ``strategies`` (default: all), the
     other arguments as :func:`run`; ``progress(strategy)`` may return each run's step callback."""
+    if "strategy" in params:
+        raise TypeError("compare() runs every strategy (or those of `strategies`) and takes no "
+                        "`strategy`: use strategies=[...], or wallmo.run(..., strategy=...) for one")
     ssp = Path(ssp) if ssp is not None else default_ssp()
     return {s: run(scenario, s, master, ssp=ssp, fmus=fmus, progress=progress(s) if progress else None,
                    **params)
@@ -154,15 +159,27 @@ def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | N
     """Why ``fmu`` cannot take ``component``'s ("plant", "controller", "joystick") place in the
     SSP: one line per mismatch (a connector the SSD wires that is missing or differs in
     causality, type or unit; a parameter the run of ``scenario`` with ``params`` sets that is
-    missing, of another type or out of the candidate's range).  Empty if it fits."""
+    missing, of another type or out of the candidate's range).  Empty if it fits.  RunError
+    (one line) for an unknown component, scenario or parameter, or a file that is not an FMU
+    or not a readable SSP."""
+    import zipfile
+
     from .system import substitute
-    from .system.run import parameter_values
+    from .system.run import checked_substitutes, parameter_values, unreadable_ssp
 
     ssp = Path(ssp) if ssp is not None else default_ssp()
-    fmus = substitute.normalise({component: fmu})
-    values = substitute.without_our_choices(
-        parameter_values(scenario, strategy, **{k: v for k, v in params.items() if k != "profile"}), fmus)
-    return substitute.check_candidates(ssp, fmus, values)
+    if not ssp.is_file():
+        raise RunError(f"{ssp}: no such SSP file")
+    fmus = checked_substitutes({component: fmu})
+    try:
+        values = substitute.without_our_choices(
+            parameter_values(scenario, strategy, **{k: v for k, v in params.items() if k != "profile"}), fmus)
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    try:
+        return substitute.check_candidates(ssp, fmus, values)
+    except (OSError, KeyError, zipfile.BadZipFile) as e:
+        raise RunError(unreadable_ssp(ssp, e)) from None
 
 
 # -- what a test asserts on ------------------------------------------------------------

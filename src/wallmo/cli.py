@@ -58,6 +58,8 @@ class CliError(Exception):
 
 #: Exit status of options that cannot be parsed (argparse's convention).
 USAGE_STATUS = 2
+#: pytest's exit status when it collected no test (pytest.ExitCode.NO_TESTS_COLLECTED).
+NO_TESTS_STATUS = 5
 #: Options that set a scenario parameter, by parameter name.
 PARAMETER_OPTIONS = {"step": "--step", "stop_time": "--stop-time", "payload": "--payload",
                      "s_max": "--s-max", "h_int": "--h-int", "profile": "--profile"}
@@ -339,6 +341,14 @@ def cmd_accept(args: argparse.Namespace) -> int:
     out = Path(args.out)
     results = out / "cases"
     junit = Path(args.junitxml) if args.junitxml else out / "junit.xml"
+    if args.junitxml:                   # refused now, not after the suite has run
+        from .system.run import output_folder_problem
+
+        problem = (f"--junitxml {junit}: is a folder, not a file" if junit.is_dir()
+                   else output_folder_problem(junit.parent, keep=False))
+        if problem:
+            raise CliError(problem.replace("the output folder", "the --junitxml folder"))
+    out.mkdir(parents=True, exist_ok=True)          # pytest's --rootdir
     select = [f"({' or '.join(QUICK)})"] if args.quick else []
     select += [f"({args.k})"] if args.k else []
     with tempfile.TemporaryDirectory(prefix="wallmo_accept_") as tmp:
@@ -363,6 +373,10 @@ def cmd_accept(args: argparse.Namespace) -> int:
             if suite.poll() is None:
                 suite.kill()
                 suite.wait()
+    if status == NO_TESTS_STATUS:
+        raise CliError(f"-k {args.k!r} matches no acceptance case{' of --quick' if args.quick else ''} "
+                       "(docs/acceptance.md lists them)" if args.k
+                       else f"pytest collected no acceptance case (status {status})")
     if not junit.is_file():
         raise CliError(f"pytest ended with status {status} before writing {junit}")
     about = {"strategy": args.strategy, "master": args.master, "SSP": f"{ssp} (SHA-256 {file_sha256(ssp)[:16]})"}
@@ -554,7 +568,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if getattr(args, "out", None):          # fail before a run, not after it
             from .system.run import output_folder_problem
-            problem = output_folder_problem(args.out)
+            problem = output_folder_problem(args.out, keep=False)    # made when there is output
             if problem:
                 raise CliError(problem)
         return args.func(args)

@@ -116,3 +116,21 @@ def test_ctrl_c_while_the_cases_run(built, tmp_path):
     assert (p.returncode, stderr) == (130, "wallmo: interrupted\n"), (seen + stdout, stderr)
     assert "KeyboardInterrupt" not in seen + stdout
     assert not (out / "summary.md").exists()
+
+
+def test_a_k_expression_matching_no_case_says_so(built, tmp_path):
+    p, got = accept(tmp_path / "acc", "--ssp", built["ssp"], "-k", "no-such-case")
+    assert p.returncode == 1 and got == {}
+    assert p.stderr.strip().splitlines()[-1] == ("wallmo: error: -k 'no-such-case' matches no acceptance "
+                                                 "case (docs/acceptance.md lists them)")
+    assert "Traceback" not in p.stderr + p.stdout
+
+
+@pytest.mark.parametrize("where, text", [("a_file/junit.xml", "a_file: File exists"), ("a_folder", "a_folder: is a folder")])
+def test_an_unwritable_junitxml_is_refused_before_the_suite_runs(built, tmp_path, where, text):
+    (tmp_path / "a_file").write_text("not a folder")
+    (tmp_path / "a_folder").mkdir()
+    p, got = accept(tmp_path / "acc", "--ssp", built["ssp"], "--quick", "--junitxml", tmp_path / where)
+    assert p.returncode == 1 and p.stdout == "" and got == {}      # pytest never started
+    assert p.stderr.startswith("wallmo: error: ") and p.stderr.count("\n") == 1 and text in p.stderr
+    assert not (tmp_path / "acc").exists()

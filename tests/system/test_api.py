@@ -73,12 +73,82 @@ def test_compare_runs_each_strategy(built):
 
 
 def test_errors_are_one_line(built):
-    with pytest.raises(ValueError, match="unknown master 'nope'"):
-        wallmo.run("lift", master="nope", ssp=built["ssp"])
     with pytest.raises(wallmo.RunError, match="payload = 'x' is not allowed"):
         wallmo.run("lift", ssp=built["ssp"], payload="x")
-    with pytest.raises(wallmo.RunError, match="no component 'arm'"):
-        wallmo.run("lift", ssp=built["ssp"], fmus={"arm": built["WallMoPlant"]})
+
+
+@pytest.mark.parametrize("call, text", [
+    (lambda ssp, fmu: wallmo.run("lift", master="nope", ssp=ssp), "master 'nope' is not one of fmpy, libcosim"),
+    (lambda ssp, fmu: wallmo.run("lift", ssp=ssp, fmus={"arm": fmu}), "no component 'arm'"),
+    (lambda ssp, fmu: wallmo.check_fmu("arm", fmu, ssp=ssp), "no component 'arm'"),
+    (lambda ssp, fmu: wallmo.check_fmu("plant", fmu, ssp=ssp, scenario="nope"), "unknown scenario 'nope'"),
+    (lambda ssp, fmu: wallmo.run("lift", ssp=ssp, payload=500.0),
+     "payload = 500.0 kg is outside the allowed range [40, 130] kg (before the first step)"),
+    (lambda ssp, fmu: wallmo.compare("lift", ssp=ssp, payload=500.0), "outside the allowed range"),
+])
+def test_every_start_up_failure_is_a_run_error(built, call, text):
+    """A plain RunError, one line; not RunFailed (that is a run that made steps); the FMI call
+    and status of a refused value are the error's detail, not its message."""
+    with pytest.raises(wallmo.RunError) as e:
+        call(built["ssp"], built["WallMoPlant"])
+    assert type(e.value) is wallmo.RunError and text in str(e.value) and "\n" not in str(e.value)
+    assert "fmi2" not in str(e.value) and "status" not in str(e.value)
+    if "payload" in text:
+        assert e.value.detail == "fmi2ExitInitializationMode failed with status 3 (error)"
+
+
+def test_compare_takes_no_single_strategy(built):
+    with pytest.raises(TypeError, match=r"compare\(\) runs every strategy .* wallmo.run\(..., strategy=...\)"):
+        wallmo.compare("lift", strategy="robust", ssp=built["ssp"])
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(built, tmp_path_factory):
+    """Files that are not FMUs: not a zip, a truncated FMU, a zip without modelDescription.xml."""
+    import zipfile
+
+    d = tmp_path_factory.mktemp("bad_fmus")
+    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
+    data = built["WallMoPlant"].read_bytes()
+    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
+    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
+        z.writestr("resources/readme.txt", "no model description here")
+    return d
+
+
+#: Each bad FMU file and what its one line says.
+BAD_FMUS = [("not_a_zip.fmu", "not_a_zip.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+            ("truncated.fmu", "truncated.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+            ("no_md.fmu", "no_md.fmu: not an FMU: the archive has no modelDescription.xml")]
+
+
+@pytest.mark.parametrize("name, text", BAD_FMUS)
+@pytest.mark.parametrize("call", ["run", "check_fmu"])
+def test_a_file_that_is_not_an_fmu_is_a_run_error(built, bad_fmus, name, text, call):
+    with pytest.raises(wallmo.RunError) as e:
+        if call == "run":
+            wallmo.run("lift", ssp=built["ssp"], fmus={"plant": bad_fmus / name})
+        else:
+            wallmo.check_fmu("plant", bad_fmus / name, ssp=built["ssp"])
+    assert text in str(e.value) and str(e.value).endswith("(for the plant)")
+
+
+def test_wallmo_api_is_reachable_and_all_names_the_readme_lists_are_exported():
+    """``wallmo.api`` after a bare ``import wallmo`` (in a fresh interpreter, where nothing else
+    imported it), and every ``wallmo.NAME`` of the README's Python API section in both
+    ``wallmo.__all__`` and ``wallmo.api.__all__``."""
+    import re
+    from pathlib import Path
+
+    p = subprocess.run([sys.executable, "-c", "import wallmo; print(wallmo.api.__name__, wallmo.api.run is wallmo.run)"],
+                       capture_output=True, text=True, check=True)
+    assert p.stdout.split() == ["wallmo.api", "True"]
+    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
+    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    names = set(re.findall(r"\bwallmo\.([A-Za-z_]\w*)", section)) - {"api"}
+    assert {"FIELDS", "UNITS", "run", "RunFailed"} <= names
+    assert names <= set(wallmo.__all__) and names <= set(wallmo.api.__all__)
+    assert set(wallmo.api.__all__) == set(wallmo.__all__) - {"DEFAULT", "RobotParams", "simulate"}
 
 
 def test_command_line_writes_what_the_api_returns(built, lift, tmp_path):

@@ -90,13 +90,45 @@ def test_broken_ssp_is_one_line(broken, tmp_path, command, case, texts):
     (["run", "lift", "--set", "q0=3"], ["scenario 'lift': q0 = 3 is not allowed; need 3 numbers [rad, m, rad]"]),
     (["run", "lift", "--set", "q0=[2, 0.8, 0.4]"], ["q1 = 2 rad is outside the joint range"]),
     (["run", "lift", "--payload", "500"],
-     ["WallMoPlant 'plant': error: payload = 500.0 kg is outside the allowed range [40, 130] kg",
-      "fmi2ExitInitializationMode failed with status 3 (error)"]),
+     ["wallmo: error: WallMoPlant 'plant': error: payload = 500.0 kg is outside the allowed range "
+      "[40, 130] kg (before the first step)"]),
     (["run", "lift", "--set", "novalue"], ["--set 'novalue': expected NAME=VALUE"]),
     (["compare", "nope"], ["unknown scenario 'nope'"]),
 ])
 def test_unknown_scenario_or_parameter_is_one_line(built, tmp_path, args, texts):
     one_line_error(wallmo(*args, "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o")), *texts)
+
+
+def test_a_refused_value_names_the_component_without_the_fmi_plumbing(built, tmp_path):
+    line = one_line_error(wallmo("run", "lift", "--payload", "500", "--ssp", str(built["ssp"]),
+                                 "--out", str(tmp_path / "o")), "'plant'", "payload = 500.0 kg")
+    assert "fmi2" not in line and "status" not in line and "after 0 of" not in line
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(built, tmp_path_factory):
+    """Files that are not FMUs: not a zip, a truncated FMU, a zip without modelDescription.xml."""
+    d = tmp_path_factory.mktemp("bad_fmus")
+    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
+    data = built["WallMoController"].read_bytes()
+    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
+    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
+        z.writestr("resources/readme.txt", "no model description here")
+    return d
+
+
+@pytest.mark.parametrize("name, text", [
+    ("not_a_zip.fmu", "not_a_zip.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+    ("truncated.fmu", "truncated.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+    ("no_md.fmu", "no_md.fmu: not an FMU: the archive has no modelDescription.xml (for the controller)"),
+])
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_a_file_that_is_not_an_fmu_is_one_line(built, bad_fmus, tmp_path, command, name, text):
+    fmu = f"controller={bad_fmus / name}"
+    args = (["run", "lift", "--ssp", str(built["ssp"]), "--fmu", fmu, "--out", str(tmp_path / "o")]
+            if command == "run" else ["check", str(built["ssp"]), "--fmu", fmu])
+    one_line_error(wallmo(*args), text)
+    assert not (tmp_path / "o").exists()
 
 
 def test_missing_ssp_is_one_line(tmp_path):
@@ -249,3 +281,16 @@ def test_ctrl_c_in_a_python_program_that_runs_the_ssp(built, tmp_path):
                        text=True, env={**os.environ, "WALLMO_SIGINT_MARK": str(mark)}, timeout=600)
     assert mark.read_text().split() == ["instantiate"]
     assert (p.returncode, p.stdout, p.stderr) == (0, "KeyboardInterrupt\n", "")
+
+
+def test_a_failed_fmi_call_reads_cleanly_with_or_without_the_fmus_words():
+    """What the FMU said, naming the component, and the call in the detail; when the FMU said
+    nothing the call is the message, without fmpy's full stop ("(fatal). at t = ...")."""
+    e = Exception("fmi2DoStep failed with status 4 (fatal).")
+    assert run_mod.fmu_error(e, "", "", "plant") == ("plant: fmi2DoStep failed with status 4 (fatal)",
+                                                      "fmi2DoStep failed with status 4 (fatal)")
+    said, call = run_mod.fmu_error(e, "WallMoPlant 'plant': error: q2 = 3 m is outside its range\n", "", "plant")
+    assert (said, call) == ("WallMoPlant 'plant': error: q2 = 3 m is outside its range",
+                            "fmi2DoStep failed with status 4 (fatal)")
+    said, _ = run_mod.fmu_error(e, "", "[INFO] starting\n[ERROR] stick lost\n", "joystick")
+    assert said == "joystick: stick lost"

@@ -70,8 +70,10 @@ def test_fmi2error_mid_run_is_one_line_and_keeps_the_steps_done(built, candidate
     with pytest.raises(wallmo.RunFailed) as e:
         wallmo.run("lift", "robust", master, ssp=built["ssp"], fmus={"joystick": candidates["failing"]})
     msg = str(e.value)
-    assert "\n" not in msg and "stick lost at t = 0.1 s" in msg and "joystick" in msg
-    assert msg.endswith("at t = 0.1 s, after 100 of 250 steps")
+    assert msg == "joystick: stick lost at t = 0.1 s; stopped at t = 0.1 s, after 100 of 250 steps"
+    assert e.value.detail == {"fmpy": "fmi2DoStep failed with status 3 (error)",
+                              "libcosim": "libcosim: Simulation error: joystick: Model error: stick lost at t = 0.1 s"
+                              }[master]
     r = e.value.result
     assert not r.ok and r.error == msg
     assert len(r.data) == 100 and r.data["time"][-1] == pytest.approx(0.1)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import io
 import os
+import re
 import tempfile
 import zipfile
 from pathlib import Path
@@ -33,8 +34,8 @@ import numpy as np
 from .. import scenarios
 from ..simulation import DTYPE
 from . import interrupts
-from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, finish_run, prepare_run,
-                  ssp_with_profile)
+from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, finish_run, fmu_error,
+                  prepare_run, ssp_with_profile)
 from .ssp import COMPONENTS, bound_values, fmu_variables, rebind_ssp
 from .text import one_line
 
@@ -101,12 +102,21 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
             data, done = _simulate(ex, CosimObserver.create_last_value(), n, sc.step, progress)
             if done < n:
                 detail = messages.getvalue().strip().splitlines()
-                raise RunError(f"{detail[-1] if detail else 'a step failed'} "
-                               f"(libcosim: {one_line(get_last_error_message())}) at t = "
-                               f"{done * sc.step:.6g} s, after {done} of {n} steps", data[:done])
+                last = one_line(get_last_error_message())
+                said = one_line(detail[-1]) if detail else component_said(last)
+                raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
+                               data[:done], f"libcosim: {last}")
             del ex
     return finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data, messages.getvalue(),
                       fmus)
+
+
+def component_said(last_error: str) -> str:
+    """What a component said, from libcosim's last error message ("Simulation error: joystick:
+    Model error: stick lost at t = 0.1 s" -> "joystick: stick lost at t = 0.1 s"); the message
+    itself if it is not of that form, "a step failed" if it is empty."""
+    m = re.fullmatch(r"(?:[\w ]+ error: )?(\w+): Model error: (.+)", last_error)
+    return f"{m[1]}: {m[2]}" if m else last_error or "a step failed"
 
 
 def _initialise_each(ssp: Path, values: dict[str, Any], tmp: Path, messages: io.StringIO) -> None:
@@ -147,8 +157,8 @@ def _initialise_each(ssp: Path, values: dict[str, Any], tmp: Path, messages: io.
                 fmu.exitInitializationMode()
                 fmu.terminate()
             except FMICallException as e:
-                detail = messages.getvalue().strip().splitlines() or logged
-                raise RunError(f"{detail[-1] if detail else f'{comp} cannot be initialised'} ({e})") from None
+                said, call = fmu_error(e, messages.getvalue().strip() or "\n".join(logged), "", comp)
+                raise RunError(f"{said} (before the first step)", None, call) from None
             finally:
                 fmu.freeInstance()
 

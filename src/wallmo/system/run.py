@@ -37,6 +37,7 @@ from ..signals import FIELDS, UNITS
 from ..simulation import DTYPE
 from . import interrupts, substitute
 from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, plays_builtin_profile, scenario_values
+from .text import one_line
 
 #: Source connector of every result field: (component, variable).
 SOURCES: dict[str, tuple[str, str]] = {
@@ -51,12 +52,14 @@ class RunError(RuntimeError):
     """A run that could not be done; the message is for the user, one line.
 
     ``data``: a run that failed part way holds the result of the steps it completed (rows from
-    t = h, as a finished run's), else None.
+    t = h, as a finished run's), else None.  ``detail``: what the message leaves out for the
+    user's sake (e.g. the FMI call that failed and its status), else "".
     """
 
-    def __init__(self, message: str, data: np.ndarray | None = None):
+    def __init__(self, message: str, data: np.ndarray | None = None, detail: str = ""):
         super().__init__(message)
         self.data = data
+        self.detail = detail
 
 
 @dataclass
@@ -235,12 +238,18 @@ def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: s
                data, summary(data, sc.targets), messages, used, ssp.name, file_sha256(ssp))
 
 
-def fmu_error(e: Exception, stderr: str, stdout: str = "") -> str:
-    """One line for a failed FMI call: the last error a slave wrote to stderr (it names the
-    model and instance), else the last message fmpy's logger printed, with the failed call."""
-    lines = stderr.strip().splitlines() or [line for line in stdout.strip().splitlines()
-                                            if line.startswith(("[ERROR]", "[FATAL]"))]
-    return f"{lines[-1]} ({e})" if lines else str(e)
+def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "") -> tuple[str, str]:
+    """(one line for the user, the FMI plumbing) of a failed FMI call: the line says what the
+    FMU said (the last error a slave wrote to stderr, which names the model and instance, else
+    the last error fmpy's logger printed) and names ``component``; the plumbing is the failed
+    call and its status (fmpy's exception), the line itself only when the FMU said nothing."""
+    lines = stderr.strip().splitlines() or [line.partition("] ")[2] for line in stdout.strip().splitlines()
+                                            if line.startswith(("[ERROR] ", "[FATAL] "))]
+    call = one_line(e).rstrip(".")          # fmpy's text ends in a full stop: the line goes on
+    said = one_line(lines[-1]) if lines else call
+    if component and f"'{component}'" not in said:
+        said = f"{component}: {said}"
+    return said, call
 
 
 #: Modules whose code runs inside an FMI call of a wallmo FMU: pythonfmu's, the slaves'
@@ -394,7 +403,8 @@ def fmpy_steps(progress: Callable[[int, int], None] | None, n: int, first: str,
     -> value) once all components have made that step.  fmpy's simulate_ssp has no callback and
     keeps its rows to itself until the end, so its module's do_step is wrapped for the duration
     (the one call it makes per component and step): a run that fails part way keeps its steps.
-    Yields a dict whose "component" is the component last stepped.  The wrappers, and one of
+    Yields a dict whose "component" is the component last stepped ("starting": the one last
+    instantiated and initialised, before any step).  The wrappers, and one of
     each FMU's instantiation, are where a deferred Ctrl-C is raised (:mod:`.interrupts`)."""
     import fmpy.ssp.simulation as fmpy_ssp
 
@@ -402,9 +412,10 @@ def fmpy_steps(progress: Callable[[int, int], None] | None, n: int, first: str,
     original = fmpy_ssp.do_step
     original_instantiate = fmpy_ssp.instantiate_fmu
 
-    def instantiate_fmu(*args, **kwargs):
+    def instantiate_fmu(component, *args, **kwargs):
+        stepping["starting"] = component.name   # instantiated and initialised here
         interrupts.checkpoint()                 # the SSP was unpacked, or the FMU before came up
-        original_instantiate(*args, **kwargs)
+        original_instantiate(component, *args, **kwargs)
         interrupts.checkpoint()
     count = [0]
     components = {comp for comp, _ in SOURCES.values()}
@@ -478,10 +489,12 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
                                    parameter_set=fmpy_parameter_set(values))
         except FMICallException as e:
             done = len(rows)
-            where = f"{stepping['component']}: " if "component" in stepping else ""
-            raise RunError(f"{where}{fmu_error(e, messages.getvalue(), logged.getvalue())} at t = "
-                           f"{done * sc.step:.6g} s, after {done} of {n} steps",
-                           rows_as_result(rows, sc.step)) from None
+            said, call = fmu_error(e, messages.getvalue(), logged.getvalue(),
+                                   stepping.get("component", stepping.get("starting", "")))
+            if "component" not in stepping:         # no step made: the run did not start
+                raise RunError(f"{said} (before the first step)", None, call) from None
+            raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
+                           rows_as_result(rows, sc.step), call) from None
     if len(raw) != n:
         raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
     return finish_run("fmpy", ssp, scenario, strategy, sc, values, params, align_fmpy(raw, sc.step),
@@ -544,9 +557,12 @@ def write_csv(data: np.ndarray, path: str | os.PathLike, units: dict[str, str] |
 COMPLETE_MARKER = "summary.json"
 
 
-def output_folder_problem(out: str | os.PathLike) -> str | None:
-    """Why results cannot be written to folder ``out`` (created if missing), or None."""
+def output_folder_problem(out: str | os.PathLike, keep: bool = True) -> str | None:
+    """Why results cannot be written to folder ``out`` (created if missing), or None.  With
+    ``keep`` False the folders made for the check are removed again, so that a run checked
+    before it starts and then refused leaves no empty folder behind."""
     out = Path(out)
+    made = [p for p in (out, *out.parents) if not p.exists()]     # the deepest first
     try:
         out.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".wallmo-probe-", dir=out)
@@ -554,6 +570,11 @@ def output_folder_problem(out: str | os.PathLike) -> str | None:
         os.unlink(probe)
     except OSError as e:
         return f"cannot write to the output folder {out}: {e.strerror or e}"
+    finally:
+        if not keep:
+            for folder in made:
+                with contextlib.suppress(OSError):      # not empty: someone else writes there now
+                    folder.rmdir()
     return None
 
 

@@ -23,6 +23,8 @@ from typing import Any
 from ..joystick import Profile
 
 SSD_NAME = "SystemStructure.ssd"
+#: The member of an FMU archive that describes it (FMI 2.0).
+MODEL_DESCRIPTION = "modelDescription.xml"
 #: SSP component name -> FMU model name (the order is the SSD's and fmpy's stepping order).
 COMPONENTS = {"plant": "WallMoPlant", "controller": "WallMoController", "joystick": "WallMoJoystick"}
 #: Name of the embedded profile inside the joystick FMU's resources (the slave's DEFAULT_PROFILE).

@@ -18,8 +18,9 @@ import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
-from .ssp import (COMPONENTS, SSD_NAME, _model_variables, _ssv_value_element, variable_unit, check_parameters,
+from .ssp import (COMPONENTS, MODEL_DESCRIPTION, SSD_NAME, _model_variables, _ssv_value_element, variable_unit, check_parameters,
                   connector_problem, parse_xml, read_zip, ssd_connectors, write_zip)
+from .text import error_line
 
 
 class SubstitutionError(ValueError):
@@ -44,14 +45,34 @@ def checked_component(comp: str) -> str:
 
 
 def normalise(fmus: Mapping[str, str | os.PathLike] | None) -> dict[str, Path]:
-    """{component: FMU path} checked for known components and existing files."""
+    """{component: FMU path} checked for known components and existing, readable FMU files."""
     out = {}
     for comp, path in (fmus or {}).items():
         path = Path(path)
         if not path.is_file():
             raise SubstitutionError(f"{path}: no such FMU file (for the {checked_component(comp)})")
+        problem = unreadable_fmu(path)
+        if problem:
+            raise SubstitutionError(f"{problem} (for the {checked_component(comp)})")
         out[checked_component(comp)] = path
     return out
+
+
+def unreadable_fmu(path: str | os.PathLike) -> str | None:
+    """Why the file ``path`` is not an FMU whose modelDescription.xml can be read (one line
+    starting with the path), or None if it is one."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            if MODEL_DESCRIPTION not in zf.namelist():
+                return f"{path}: not an FMU: the archive has no {MODEL_DESCRIPTION}"
+        _model_variables(Path(path).read_bytes())
+    except zipfile.BadZipFile as e:
+        return f"{path}: not a zip archive, so not an FMU (corrupt or truncated?): {e}"
+    except OSError as e:
+        return f"{path}: cannot read: {e.strerror or e}"
+    except Exception as e:      # fmpy's parser: lxml's XMLSyntaxError, its own ValueErrors, ...
+        return f"{path}: its {MODEL_DESCRIPTION} cannot be read: {error_line(e)}"
+    return None
 
 
 def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
