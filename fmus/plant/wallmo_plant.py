@@ -10,9 +10,6 @@ from __future__ import annotations
 from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "plant"
-#: Smallest internal step [s]: h_int must be > 0, and FMI has no open bounds, so its declared min
-#: is the smallest step worth taking (1 ms is split into at most 1000 substeps).
-H_INT_MIN = 1e-6
 
 
 def variables(core) -> tuple[Var, ...]:
@@ -25,7 +22,7 @@ def variables(core) -> tuple[Var, ...]:
             p.PAYLOAD_RANGE[0], p.PAYLOAD_RANGE[1]),
         Var("h_int", "Real", "parameter", "Largest internal RK4 step (> 0): each communication step h "
             f"is split into ceil(h/h_int) equal substeps (one if h <= h_int), at most "
-            f"{core.plant.MAX_SUBSTEPS}", "s", H_INT_MIN, core.plant.H_INT_MAX),
+            f"{core.plant.MAX_SUBSTEPS}", "s", core.plant.H_INT_MIN, core.plant.H_INT_MAX),
     ]
     out += per_joint(core, "qd_ref{i}", "Real", "input", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
     out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint} (end stops at its range)",

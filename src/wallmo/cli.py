@@ -25,10 +25,12 @@ from typing import Any, Sequence
 from . import scenarios
 from .controller import STRATEGY_IDS
 from .params import PAYLOAD_RANGE
+from .plant import H_INT_MAX, H_INT_MIN
 from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
 from .system.text import table_cell
 
-#: Summary rows shown, with their labels.
+#: Summary rows shown, with their labels ("{scenario}": the scenario's name, for the rows of a
+#: scenario with rail targets: install, operator).
 SUMMARY_ROWS = [
     ("max_path_error_mm", "max path error [mm]"),
     ("max_angle_error_mrad", "max angle error [mrad]"),
@@ -44,11 +46,11 @@ SUMMARY_ROWS = [
     ("leader_switches", "leader switches"),
     ("max_switches_per_s", "leader switches in any 1 s"),
     ("nan_values", "NaN values"),
-    ("target_miss_mm", "install: panel top from its rail target [mm]"),
-    ("final_theta_mrad", "install: final panel angle [mrad]"),
-    ("targets_hit", f"install: targets hit ({scenarios.POSITION_TOLERANCE * 1e3:g} mm, "
+    ("target_miss_mm", "{scenario}: panel top from its rail target [mm]"),
+    ("final_theta_mrad", "{scenario}: final panel angle [mrad]"),
+    ("targets_hit", f"{{scenario}}: targets hit ({scenarios.POSITION_TOLERANCE * 1e3:g} mm, "
                     f"{scenarios.ANGLE_TOLERANCE * 1e3:g} mrad)"),
-    ("seated_s", "install: at the rail targets from [s]"),
+    ("seated_s", "{scenario}: at the rail targets from [s]"),
 ]
 
 
@@ -69,11 +71,11 @@ RUN_OUTPUTS = ("results.csv", "results.units.csv", "results_*.csv", "tracking.pn
                "compare.png")
 
 
-def format_summary(summaries: dict[str, dict[str, Any]]) -> str:
-    """A table: one row per figure of merit, one column per strategy."""
+def format_summary(summaries: dict[str, dict[str, Any]], scenario: str) -> str:
+    """A table of a run of ``scenario``: one row per figure of merit, one column per strategy."""
     names = list(summaries)
-    rows = [(label, [summaries[n].get(key) for n in names]) for key, label in SUMMARY_ROWS
-            if any(key in summaries[n] for n in names)]
+    rows = [(label.format(scenario=scenario), [summaries[n].get(key) for n in names])
+            for key, label in SUMMARY_ROWS if any(key in summaries[n] for n in names)]
     w0 = max(len(r[0]) for r in rows)
     widths = [max(len(n), *(len(table_cell(r[1][k])) for r in rows)) for k, n in enumerate(names)]
     lines = [" " * w0 + "  " + "  ".join(n.rjust(w) for n, w in zip(names, widths))]
@@ -85,9 +87,12 @@ def format_summary(summaries: dict[str, dict[str, Any]]) -> str:
 
 def parse_value(text: str) -> Any:
     """A --set value: JSON (``[1.1, 0.8, 0.47]``, ``null``), else a Python literal (the tuples
-    ``wallmo scenarios`` prints, ``None``), else the text itself."""
+    ``wallmo scenarios`` prints, ``None``), else the text itself; :data:`UNSET`, as ``wallmo
+    scenarios`` prints a parameter without a value, is None."""
     import ast
 
+    if text.strip() == UNSET:
+        return None
     try:
         return json.loads(text)
     except ValueError:
@@ -211,7 +216,7 @@ def _report_runs(args: argparse.Namespace, results) -> int:
         first = next(iter(done.values())).run
         print(f"{args.scenario}: {', '.join(done)}, step {first.step:g} s, stop time {first.stop_time:g} s, "
               f"{first.master} master")
-        print(format_summary({n: r.summary for n, r in done.items()}))
+        print(format_summary({n: r.summary for n, r in done.items()}, args.scenario))
     if all(len(r.data) for r in results.values()):
         for p in publish_outputs(Path(args.out), lambda folder: _write_outputs(results, folder, args.scenario),
                                  stale=RUN_OUTPUTS):
@@ -388,28 +393,48 @@ def cmd_accept(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
+    """The built files, and what was rebuilt (or that everything was up to date)."""
     from .system.project import ensure_built
 
-    for p in ensure_built(force=args.force).values():
+    rebuilt: list[str] = []
+    paths = ensure_built(force=args.force, rebuilt=rebuilt)
+    for p in paths.values():
         print(p)
+    print(f"rebuilt {', '.join(rebuilt)}" if rebuilt else f"up to date: nothing to rebuild in {paths['ssp'].parent}")
     return 0
 
 
-def cmd_scenarios(args: argparse.Namespace) -> int:
-    import inspect
+#: How ``wallmo scenarios`` prints a parameter without a value (and --set reads it back).
+UNSET = "-"
 
-    for name, builder in scenarios.BUILDERS.items():
-        sig = inspect.signature(builder)
-        params = ", ".join(f"{k}={v.default!r}" for k, v in sig.parameters.items())
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    """Each scenario's parameters with their defaults, as --set takes them; a default that
+    follows from the others is shown as the value it takes (scenarios.defaults)."""
+    for name in scenarios.BUILDERS:
+        params = ", ".join(f"{k}={UNSET if v is None else repr(v)}" for k, v in scenarios.defaults(name).items())
         print(f"{name}: {params}")
+    print(f"(h_int and install's stop_time as the other defaults make them: h_int follows the step, "
+          f"at most {scenarios.H_INT:g} s; {UNSET}: not set, hold={UNSET} keeps the stick deflected "
+          "to the stop time and hold's s_max is unused)")
     return 0
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse, but an option error is one line (and exit status 2, argparse's)."""
+    """argparse, but an option error is one line (and exit status 2, argparse's), and an
+    option no parser knows is reported by the subcommand's parser, which points to its help."""
 
     def error(self, message: str):
         self.exit(USAGE_STATUS, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+    def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> argparse.Namespace:
+        # argparse leaves an unknown option to the top parser, whose help does not list it
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            subcommands = [a for a in self._actions if isinstance(a, argparse._SubParsersAction)]
+            sub = subcommands[0].choices.get(getattr(parsed, "command", None)) if subcommands else None
+            (sub or self).error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
 
 
 def parser() -> argparse.ArgumentParser:
@@ -420,29 +445,34 @@ def parser() -> argparse.ArgumentParser:
         p.add_argument("--master", default="fmpy", choices=["fmpy", "libcosim"],
                        help="co-simulation master (default: fmpy; libcosim needs libcosimpy)")
 
-    def profile_option(p: argparse.ArgumentParser) -> None:
+    def profile_option(p: argparse.ArgumentParser, lasts: str) -> None:
         p.add_argument("--profile", metavar="FILE.csv",
                        help="play this joystick CSV (columns time, mode, alpha, knob) instead of the "
-                       "scenario's stick; the run lasts to its last row unless --stop-time is given")
+                       f"scenario's stick; {lasts}")
 
     def fmu_option(p: argparse.ArgumentParser) -> None:
         p.add_argument("--fmu", action="append", metavar="COMPONENT=FILE",
                        help="put this FMU in the place of the SSP's plant, controller or joystick "
                        "(checked against the component's interface first; repeatable)")
 
+    def h_int_option(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--h-int", type=float, metavar="H",
+                       help=f"the plant's internal RK4 step [s], in [{H_INT_MIN:g}, {H_INT_MAX:g}] "
+                       f"(default: min(step, {scenarios.H_INT * 1e3:g} ms))")
+
     def scenario_options(p: argparse.ArgumentParser) -> None:
         master_option(p)
         fmu_option(p)
         p.add_argument("--step", type=float, help="communication step [s] (default: the scenario's, 1 ms)")
         p.add_argument("--stop-time", type=float,
-                       help="stop time [s], a whole number of steps (default: the scenario's)")
-        p.add_argument("--h-int", type=float, metavar="H",
-                       help="the plant's internal RK4 step [s] (default: min(step, 1 ms))")
+                       help=f"stop time [s], a whole number of steps, at most {scenarios.MAX_STEPS:,} "
+                       "steps (default: the scenario's)")
+        h_int_option(p)
         p.add_argument("--payload", type=float, help="mass of link 3 with its glass [kg] (default 90)")
         p.add_argument("--s-max", type=float,
                        help="the primitive's maximum path speed [m/s or rad/s]; for install use "
                        "--set s_max=[MOVE,SLIDE,LIFT]")
-        profile_option(p)
+        profile_option(p, "the run lasts to its last row unless --stop-time is given")
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="any other scenario parameter, the value as JSON or as `wallmo scenarios` "
                        "prints it (see `wallmo scenarios`)")
@@ -452,7 +482,8 @@ def parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="run a scenario: summary, results.csv and plots")
     run.add_argument("scenario", nargs="?", default=scenarios.DEFAULT_SCENARIO,
                      help=f"one of {', '.join(scenarios.BUILDERS)} (default: {scenarios.DEFAULT_SCENARIO})")
-    run.add_argument("--strategy", default="nominal", choices=list(STRATEGY_IDS))
+    run.add_argument("--strategy", default="nominal", choices=list(STRATEGY_IDS),
+                     help="the controller's strategy (default: nominal)")
     scenario_options(run)
     run.set_defaults(func=cmd_run)
 
@@ -474,9 +505,8 @@ def parser() -> argparse.ArgumentParser:
                      help=f"without --payload: N payloads evenly over {kg} kg (default 4)")
     swp.add_argument("--step", nargs="+", type=float, metavar="H",
                      help="communication steps [s] (default: 1 ms)")
-    swp.add_argument("--h-int", type=float, metavar="H",
-                     help="the plant's internal RK4 step [s] (default: min(step, 1 ms))")
-    profile_option(swp)
+    h_int_option(swp)
+    profile_option(swp, "each case lasts to its last row")
     swp.add_argument("--sample", type=int, metavar="N",
                      help=f"N random cases instead of the grid: payload uniform in {kg} kg")
     swp.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")

@@ -43,6 +43,7 @@ from .joystick import Profile
 from .kinematics import check_joint_limits, forward
 from .operator import REACTION_DELAY, REACTION_DELAY_MAX, Operator
 from .params import DEFAULT
+from .plant import H_INT_MAX, H_INT_MIN
 from .primitives import OPERATOR_S_MAX, Mode
 
 #: Start joints of the paper's Lift simulation (panel vertical) [rad, m, rad].
@@ -60,6 +61,12 @@ STEP = 1e-3
 #: Largest default internal (RK4) step of the plant [s]: a run's h_int is min(step, H_INT)
 #: unless it is set.
 H_INT = 1e-3
+#: Most communication steps a run may take.  A run keeps every step's row in memory (about 300
+#: bytes a row, 300 MB at this limit) and takes about 1 ms a step under fmpy, a quarter of an
+#: hour here; a stop time that asks for more is nearly always a typo (``--stop-time 1e9``
+#: would start 10^12 steps and never end), so it is refused before the run starts rather
+#: than warned about.  Split a longer study into runs, or take a longer step.
+MAX_STEPS = 1_000_000
 #: Full stick speeds of the fast install (Move [m/s], Slide [rad/s], Lift [m/s]): the top speeds
 #: of the saturation study.
 FULL_STICK_S_MAX = (1.5, 3.0, 3.0)
@@ -163,6 +170,7 @@ def _single(name: str, mode: int, s_max_default: float, q0=LIFT_Q0, payload=DEFA
 def _ramp_builder(name: str, mode: int, s_max_default: float, stop_time: float, doc: str):
     builder = partial(_single, name, mode, s_max_default, stop_time=stop_time)
     builder.__doc__ = doc
+    builder.mode = mode             # for defaults(): which of the Scenario's s_max is this s_max
     return builder
 
 
@@ -277,7 +285,7 @@ PARAMETER_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
                 _numbers(3, positive=True)),
     "step": ("a number > 0 [s]", _number(0.0, above=True)),
     "stop_time": ("a number > 0 [s]", _number(0.0, above=True)),
-    "h_int": ("a number > 0 [s]", _number(0.0, above=True)),
+    "h_int": (f"a number in [{H_INT_MIN:g}, {H_INT_MAX:g}] [s]", _number(H_INT_MIN, H_INT_MAX)),
     "ramp": ("a number > 0 [s]", _number(0.0, above=True)),
     "alpha": ("a number in [-1, 1]", _number(-1.0, 1.0)),
     "knob": ("a number in [0, 1]", _number(0.0, 1.0)),
@@ -290,6 +298,37 @@ PARAMETER_RULES: dict[str, tuple[str, Callable[[Any], bool]]] = {
                       lambda v: isinstance(v, int) and not isinstance(v, bool) and v in SETPOINT_MODES),
     "reaction_delay": (f"a number in [0, {REACTION_DELAY_MAX:g}] [s]", _number(0.0, REACTION_DELAY_MAX)),
 }
+
+
+def steps_problem(n: int, step: float, stop_time: float) -> str | None:
+    """Why a run of ``n`` steps of ``step`` [s] to ``stop_time`` [s] is refused (more than
+    :data:`MAX_STEPS`), or None."""
+    if n <= MAX_STEPS:
+        return None
+    return (f"stop time {stop_time:g} s is {n:.3g} steps of {step:g} s, more than the {MAX_STEPS:,} "
+            f"a run may take ({MAX_STEPS * step:g} s at this step): split the run or take a longer step")
+
+
+def defaults(name: str) -> dict[str, Any]:
+    """Each parameter of scenario ``name`` and its default value: where the builder's default
+    is None because the value follows from the others (h_int: min(step, 1 ms); stop_time:
+    the end of install's strokes, at its nearest step; a single primitive's s_max: its own
+    speed), the value the
+    scenario takes with every other default; None where None is itself the setting (hold:
+    the stick stays deflected) or has no meaning (the s_max of mode 0)."""
+    builder = BUILDERS[name]
+    sc = builder()
+    out = {}
+    for key, p in inspect.signature(builder).parameters.items():
+        value = p.default
+        if value is None and key == "h_int":
+            value = sc.h_int
+        elif value is None and key == "stop_time":     # as a run takes it: at its nearest step
+            value = round(sc.n_steps * sc.step, 12)
+        elif value is None and key == "s_max" and getattr(builder, "mode", 0):
+            value = sc.s_max[builder.mode - 1]
+        out[key] = value
+    return out
 
 
 def parameter_problem(name: str, key: str, value: Any) -> str | None:

@@ -193,6 +193,19 @@ def test_build_is_idempotent(built):
     assert {k: (p.stat().st_mtime_ns, p.read_bytes()) for k, p in again.items()} == before
 
 
+def test_the_build_says_what_it_rebuilt(built, tmp_path):
+    """Nothing when all is up to date; the SSP alone when only it is missing (the CLI's
+    `wallmo build` prints this list, or "up to date")."""
+    out = tmp_path / "out"
+    shutil.copytree(built["ssp"].parent, out, ignore=shutil.ignore_patterns("*.lock"))
+    rebuilt: list[str] = []
+    fmu_build.build_all(out, sync_sources=False, rebuilt=rebuilt)
+    assert rebuilt == []
+    (out / "WallMo.ssp").unlink()
+    fmu_build.build_all(out, sync_sources=False, rebuilt=rebuilt)
+    assert rebuilt == ["WallMo.ssp"]
+
+
 def test_only_changed_inputs_rebuild(tmp_path):
     core = tmp_path / "core"
     shutil.copytree(fmu_build.CORE_SRC, core, ignore=shutil.ignore_patterns("__pycache__"))

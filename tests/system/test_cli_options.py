@@ -24,8 +24,10 @@ CASES = [
     (RUN + ["--stop-time", "0"], 1, "stop_time = 0.0 is not allowed; need a number > 0 [s]"),
     (RUN + ["--stop-time", "0.1004"], 1, "not a whole number of steps of 0.001 s"),
     (RUN + ["--h-int", "abc"], 2, "argument --h-int: invalid float value"),
-    (RUN + ["--h-int", "0"], 1, "h_int = 0.0 is not allowed; need a number > 0 [s]"),
-    (RUN + ["--h-int", "0.005"], 1, "h_int = 0.005 s is outside the allowed range [1e-06, 0.002] s"),
+    (RUN + ["--stop-time", "1e9"], 1, "stop time 1e+09 s is 1e+12 steps of 0.001 s, more than the "
+     "1,000,000 a run may take (1000 s at this step)"),
+    (RUN + ["--h-int", "0"], 1, "h_int = 0.0 is not allowed; need a number in [1e-06, 0.002] [s]"),
+    (RUN + ["--h-int", "0.005"], 1, "h_int = 0.005 is not allowed; need a number in [1e-06, 0.002] [s]"),
     (RUN + ["--payload", "abc"], 2, "argument --payload: invalid float value"),
     (RUN + ["--payload", "500"], 1, "payload = 500.0 kg is outside the allowed range [40, 130] kg"),
     (RUN + ["--payload", "nan"], 1, "payload = nan is not allowed; need a number [kg]"),
@@ -61,7 +63,9 @@ CASES = [
      "setpoint_mode = 2 is not allowed; need a drive setpoint mode: 0 (held), 1 (interpolated)"),
     (INSTALL + ["--set", "alpha=1"], 1, "scenario 'install' has no parameter(s) alpha"),
     (["compare", "nope"], 1, "unknown scenario 'nope'"),
-    (["compare", "lift", "--strategy", "paper"], 2, "unrecognized arguments: --strategy paper"),
+    (["compare", "lift", "--strategy", "paper"], 2,
+     "wallmo compare: error: unrecognized arguments: --strategy paper (see `wallmo compare --help`)"),
+    (RUN + ["--paylaod", "3"], 2, "wallmo run: error: unrecognized arguments: --paylaod 3 (see `wallmo run --help`)"),
     (["compare", "lift", "--step", "0"], 1, "step = 0.0 is not allowed"),
     (["sweep", "--scenario", "nope"], 2, "argument --scenario: invalid choice: 'nope'"),
     (["sweep", "--strategy", "nope"], 2, "argument --strategy: invalid choice: 'nope'"),
@@ -70,7 +74,8 @@ CASES = [
     (["sweep", "--payload", "nan"], 1, "payload = nan is not allowed"),
     (["sweep", "--payloads", "0"], 1, "need at least 1 payload, got 0"),
     (["sweep", "--step", "0"], 1, "step = 0.0 is not allowed"),
-    (["sweep", "--h-int", "-1"], 1, "h_int = -1.0 is not allowed"),
+    (["sweep", "--h-int", "-1"], 1, "h_int = -1.0 is not allowed; need a number in [1e-06, 0.002] [s]"),
+    (["sweep", "--stop-time", "1"], 2, "wallmo sweep: error: unrecognized arguments: --stop-time 1"),
     (["sweep", "--sample", "0"], 1, "--sample 0: need at least 1 case"),
     (["sweep", "--seed", "abc"], 2, "argument --seed: invalid int value"),
     (["sweep", "--workers", "0"], 1, "--workers 0: need at least 1 worker process"),
@@ -79,7 +84,7 @@ CASES = [
     (["check", "missing.ssp"], 1, "missing.ssp: no such file"),
     (["check"], 2, "the following arguments are required: ssp_file"),
     (["study", "--ssp", "missing.ssp"], 1, "missing.ssp: no such SSP file"),
-    (["scenarios", "extra"], 2, "unrecognized arguments: extra"),
+    (["scenarios", "extra"], 2, "unrecognized arguments: extra (see `wallmo scenarios --help`)"),
     (["nope"], 2, "argument command: invalid choice: 'nope'"),
 ]
 
@@ -109,4 +114,4 @@ def test_bad_value_is_one_line(built, tmp_path, args, status, text):
     assert ": error: " in lines[0] and text in lines[0], lines[0]
     if status == 2:
         assert "--help" in lines[0]                 # where the usage is
-    assert not (tmp_path / "out" / "summary.json").exists()
+    assert not (tmp_path / "out").exists()          # a refused run leaves no empty folder

@@ -203,6 +203,46 @@ def test_help_documents_h_int_master_and_profile(command):
     assert "--master {fmpy,libcosim}" in text and "--profile FILE.csv" in text
 
 
+@pytest.mark.parametrize("command", ["run", "compare", "sweep"])
+def test_help_gives_the_ranges_and_limits(command):
+    text = " ".join(run_ok(command, "--help").stdout.split())
+    assert "RK4 step [s], in [1e-06, 0.002]" in text
+    if command != "sweep":
+        assert "at most 1,000,000 steps" in text
+    if command == "run":
+        assert "--strategy {nominal,paper,robust} the controller's strategy (default: nominal)" in text
+
+
+def test_sweep_help_lists_only_the_options_sweep_has():
+    """Its --profile does not promise a --stop-time it does not take, nor does it list --fmu."""
+    text = run_ok("sweep", "--help").stdout
+    assert "--stop-time" not in text and "--fmu" not in text and "each case lasts to its last row" in " ".join(text.split())
+
+
+def test_scenarios_prints_each_default_as_the_run_takes_it(built, tmp_path):
+    """No "None": a default computed from the others is shown as its value, an unset one as "-",
+    which --set reads back."""
+    listing = run_ok("scenarios").stdout
+    assert "None" not in listing
+    lines = {line.split(": ", 1)[0]: line for line in listing.splitlines()}
+    assert "s_max=3.0," in lines["lift"] and "h_int=0.001," in lines["lift"] and "hold=-," in lines["lift"]
+    assert "stop_time=5.802," in lines["install"] and "s_max=-," in lines["hold"]
+    run_ok("run", "lift", "--set", "hold=-", "--stop-time", "0.01", "--ssp", str(built["ssp"]), "--out", str(tmp_path))
+    assert strict_json(tmp_path / "summary.json")["provenance"]["parameters"]["hold"] is None
+
+
+def test_operator_summary_rows_are_labelled_by_their_scenario(built, tmp_path):
+    out = run_ok("run", "operator", "--strategy", "robust", "--ssp", str(built["ssp"]), "--out", str(tmp_path)).stdout
+    assert "operator: panel top from its rail target [mm]" in out and "operator: targets hit" in out
+    assert "install:" not in out
+
+
+def test_build_says_what_it_rebuilt_or_that_all_is_up_to_date():
+    run_ok("build")
+    last = run_ok("build").stdout.splitlines()[-1]
+    assert last.startswith("up to date: nothing to rebuild in ") and last.endswith("build")
+
+
 def test_compare_takes_the_master(built, tmp_path):
     pytest.importorskip("libcosimpy")
     p = run_ok("compare", "lift", "--master", "libcosim", "--stop-time", "0.02", "--ssp", str(built["ssp"]),

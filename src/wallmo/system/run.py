@@ -191,7 +191,11 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
     else:                                          # the scenario's end, at the nearest step
         n = sc.n_steps
     if n < 1:
-        raise RunError(f"stop time {sc.stop_time} s is shorter than one step of {sc.step} s")
+        raise RunError(f"stop time {sc.stop_time:g} s is shorter than one step of {sc.step:g} s")
+    too_many = scenarios.steps_problem(n, sc.step, sc.stop_time if "stop_time" in params
+                                       else n * sc.step)
+    if too_many:
+        raise RunError(too_many)
     if fmus:
         if params.get("profile") is not None and not substitute.has_variable(fmus, "joystick", "scenario"):
             raise RunError(f"the joystick {fmus['joystick']} plays its own stick: it has no 'scenario' "

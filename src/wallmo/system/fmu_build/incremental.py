@@ -76,8 +76,9 @@ def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
 
 
 def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
-              core_src: Path = CORE_SRC, _state: dict | None = None) -> Path:
-    """Build ``out_dir/<model>.fmu`` unless it is up to date; return its path."""
+              core_src: Path = CORE_SRC, _state: dict | None = None, rebuilt: list[str] | None = None) -> Path:
+    """Build ``out_dir/<model>.fmu`` unless it is up to date; return its path.  The file's
+    name is appended to ``rebuilt`` if it was built."""
     require_sources()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -125,16 +126,19 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         FMI_STATUS_SRC, entries["modelDescription.xml"]), fmi_status.build_python_library())
     write_zip(dest, entries)
     state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
+    if rebuilt is not None:
+        rebuilt.append(dest.name)
     if _state is None:
         _save_state(out_dir, state)
     return dest
 
 
-def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True
-              ) -> dict[str, Path]:
+def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True,
+              rebuilt: list[str] | None = None) -> dict[str, Path]:
     """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
     if relative); rebuild only what changed.  With ``sync_sources`` also refresh the
-    generated files in ssp/.  Returns {model name or 'ssp': path}.
+    generated files in ssp/.  Returns {model name or 'ssp': path}; the names of the files
+    built are appended to ``rebuilt`` (none: everything was up to date).
     """
     require_sources()
     out_dir = Path(out_dir)
@@ -142,12 +146,12 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
         out_dir = ROOT / out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(out_dir / LOCK_FILE):     # another process building into the same folder waits
-        return _build_all(out_dir, force, sync_sources)
+        return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt)
 
 
-def _build_all(out_dir: Path, force: bool, sync_sources: bool) -> dict[str, Path]:
+def _build_all(out_dir: Path, force: bool, sync_sources: bool, rebuilt: list[str]) -> dict[str, Path]:
     state = _load_state(out_dir)
-    paths = {model: build_fmu(model, out_dir, force, _state=state) for model in SLAVES}
+    paths = {model: build_fmu(model, out_dir, force, _state=state, rebuilt=rebuilt) for model in SLAVES}
     sources = ssp_sources()
     if sync_sources:
         sync_ssp_sources()
@@ -161,6 +165,7 @@ def _build_all(out_dir: Path, force: bool, sync_sources: bool) -> dict[str, Path
         if problems:
             raise RuntimeError(f"{ssp} is inconsistent:\n  " + "\n  ".join(problems))
         state[ssp.name] = {"inputs": inputs, "sha256": file_sha256(ssp)}
+        rebuilt.append(ssp.name)
     _save_state(out_dir, state)
     paths["ssp"] = ssp
     return paths
