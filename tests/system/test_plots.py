@@ -73,3 +73,31 @@ def test_sweep_plot_marks_scenarios_and_shows_cases_that_never_reach(tmp_path, m
     never = [line for line in time_ax.lines if line.get_marker() and line.get_mfc() == "none"]
     assert len(never) == 2                      # robust at 90 kg in lift and in move
     assert "never reaches 0.3 m (top edge)" in [line.get_label() for line in never]
+
+
+def test_sweep_plot_title_counts_every_case_and_the_failed_ones(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    kept = []
+    monkeypatch.setattr(plt, "close", lambda fig: kept.append(fig))
+    rows = [{"scenario": "lift", "strategy": "robust", "payload": m, "step": 1e-3, "status": status,
+             "max_path_error_mm": 1.0, "wall_s": 0.5, "lift_time_0.3m_s": 0.25}
+            for m, status in ((40.0, "ok"), (90.0, "ok"), (110.0, "failed"), (130.0, "failed"))]
+    sweep.plot_summary(rows, tmp_path / "s.png", "wallmo sweep")
+    assert kept[0]._suptitle.get_text() == "wallmo sweep: 4 cases, 2 failed"
+
+
+@pytest.mark.parametrize("lo, hi", [(100.0, 245.0), (0.2, 0.9), (3.0, 60.0)])
+def test_a_log_error_axis_over_less_than_two_decades_has_tick_labels(lo, hi):
+    """At least two labelled ticks inside the axis, also where it holds no power of ten."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [lo, hi])
+    plots._error_axis(ax, "mrad")
+    fig.canvas.draw()
+    y0, y1 = ax.get_ylim()
+    labelled = [t.get_loc() for t in ax.yaxis.get_major_ticks() + ax.yaxis.get_minor_ticks()
+                if t.label1.get_visible() and t.label1.get_text() and y0 <= t.get_loc() <= y1]
+    plt.close(fig)
+    assert len(labelled) >= 2, (lo, hi, labelled)

@@ -9,7 +9,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.ticker import NullFormatter  # noqa: E402
+from matplotlib.ticker import LogFormatterSciNotation  # noqa: E402
 
 from ..analysis import path_error, valid_rows  # noqa: E402
 from ..params import DEFAULT, JOINT_EFFORT_UNITS, JOINT_UNITS  # noqa: E402
@@ -38,10 +38,23 @@ def _reference(r: np.ndarray, name: str) -> np.ndarray:
     return np.where(valid_rows(r), r[name], np.nan)
 
 
+#: Decades an axis may span with its minor ticks labelled: a subset (2, 5) up to the first,
+#: every one up to the second (matplotlib's defaults).  A log axis over less than a decade
+#: (100-245 mrad) may hold no power of ten, and so no major tick label at all.
+MINOR_LABEL_DECADES = (1.0, 0.4)
+
+
+def _log_axis(ax) -> None:
+    """A log y axis whose minor ticks are labelled where it spans at most a decade, and only
+    its decades where it spans more (minor labels would crowd it)."""
+    ax.set_yscale("log")
+    ax.yaxis.set_minor_formatter(LogFormatterSciNotation(labelOnlyBase=False,
+                                                         minor_thresholds=MINOR_LABEL_DECADES))
+
+
 def _error_axis(ax, unit: str, tolerance: float | None = None) -> None:
     """A log axis for an error that may span orders of magnitude, with the tolerance dashed."""
-    ax.set_yscale("log")
-    ax.yaxis.set_minor_formatter(NullFormatter())      # decades only: minor labels crowd the axis
+    _log_axis(ax)
     if tolerance is not None:
         ax.axhline(tolerance, color="k", ls="--", lw=0.8, label=f"tolerance {tolerance:g} {unit}")
     lo, hi = ax.get_ylim()
@@ -144,8 +157,7 @@ def plot_compare(runs: Mapping[str, np.ndarray], path: str, title: str = "", p=D
             ax[3].axhline(lim, color="r", ls="--", lw=0.8)
         ax[0].set_title(name)
         ax[3].set_xlabel("time [s]")
-    axes[1, 0].set_yscale("log")
-    axes[1, 0].yaxis.set_minor_formatter(NullFormatter())
+    _log_axis(axes[1, 0])
     lo, hi = axes[1, 0].get_ylim()
     axes[1, 0].set_ylim(max(lo, ERROR_FLOOR), max(hi, 2 * TOLERANCE_MM))
     for a in axes.flat:

@@ -398,7 +398,7 @@ def plot_summary(rows: Sequence[dict[str, Any]], path: str | os.PathLike, title:
         if ax.get_legend_handles_labels()[0] and (ax is axes[0] or never):
             ax.legend(fontsize=7)
     failed = len(rows) - len(ok)
-    fig.suptitle((title + ": " if title else "") + f"{len(ok)} cases" + (f", {failed} failed" if failed else ""))
+    fig.suptitle((title + ": " if title else "") + f"{len(rows)} cases" + (f", {failed} failed" if failed else ""))
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
