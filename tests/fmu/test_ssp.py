@@ -119,7 +119,7 @@ BROKEN = [
     ("parameter type", SSD, '<ssv:Real value="90.0"/>', '<ssv:Integer value="90"/>',
      "parameter payload: the set gives a Integer, plant.payload is Real"),
     ("parameter range", "resources/lift.ssv", '<ssv:Real value="90.0"/>', '<ssv:Real value="200.0"/>',
-     "parameter plant.payload = 200.0 is outside plant.payload's range [40, 130]"),
+     "parameter plant.payload = 200 is outside plant.payload's range [40, 130]"),
     ("ssv schema", "resources/move.ssv", "<ssv:Parameters>", '<ssv:Parameters bad="1">',
      "resources/move.ssv line 3: Element '{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
      "Parameters', attribute 'bad': The attribute 'bad' is not allowed."),

@@ -99,6 +99,40 @@ def test_unknown_scenario_or_parameter_is_one_line(built, tmp_path, args, texts)
     one_line_error(wallmo(*args, "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o")), *texts)
 
 
+@pytest.mark.parametrize("member", ["../x.txt", "/tmp/x.txt", "resources/../../x.txt"])
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_an_ssp_member_leaving_its_folder_is_refused(built, tmp_path, command, member):
+    ssp = copy_ssp(built["ssp"], tmp_path / "escape.ssp")
+    with zipfile.ZipFile(ssp, "a") as z:
+        z.writestr(zipfile.ZipInfo(member), b"outside")
+    with zipfile.ZipFile(ssp) as z:
+        assert member in z.namelist()
+    text = f"{member}: an archive member whose path leaves the SSP's folder"
+    if command == "check":
+        p = wallmo("check", str(ssp))
+        assert p.returncode == 1 and "Traceback" not in p.stdout + p.stderr
+        assert p.stdout.splitlines() == [f"{ssp}: {text} (absolute or with '..'); refusing to unpack it",
+                                         f"{ssp}: 1 problem(s)"]
+    else:
+        one_line_error(wallmo("run", "lift", "--ssp", str(ssp), "--out", str(tmp_path / "o")),
+                       f"escape.ssp is inconsistent: {text}")
+        assert not (tmp_path / "o").exists()
+
+
+def test_an_out_of_range_value_in_a_parameter_set_has_no_float_noise(built, tmp_path):
+    ssv = "resources/lift.ssv"
+    with zipfile.ZipFile(built["ssp"]) as z:
+        text = z.read(ssv).decode()
+    start = text.index('name="plant.q3_0"')
+    value = text.index('value="', start) + len('value="')
+    edited = text[:value] + "2.0707963267948966" + text[text.index('"', value):]
+    ssp = copy_ssp(built["ssp"], tmp_path / "noisy.ssp", replace={ssv: edited.encode()})
+    p = wallmo("check", str(ssp))
+    assert p.returncode == 1
+    assert "plant.q3_0 = 2.0708 is outside plant.q3_0's range [0, 1.5708]" in p.stdout, p.stdout
+    assert "2.0707963267948966" not in p.stdout
+
+
 def test_a_refused_value_names_the_component_without_the_fmi_plumbing(built, tmp_path):
     line = one_line_error(wallmo("run", "lift", "--payload", "500", "--ssp", str(built["ssp"]),
                                  "--out", str(tmp_path / "o")), "'plant'", "payload = 500.0 kg")

@@ -413,7 +413,7 @@ def check_parameters(entries, resolve, where: str, models, problems: list[str], 
             lo = -math.inf if v.min is None else float(v.min)
             hi = math.inf if v.max is None else float(v.max)
             if not lo <= value <= hi:
-                problems.append(f"{loc} = {value!r} is outside {comp}.{var}'s range [{lo:g}, {hi:g}]")
+                problems.append(f"{loc} = {value:g} is outside {comp}.{var}'s range [{lo:g}, {hi:g}]")
 
 
 class MalformedXml(ValueError):
@@ -439,9 +439,17 @@ def check_ssp(ssp: Path | str) -> list[str]:
         return [str(e)]
 
 
+def leaves_its_folder(member: str) -> bool:
+    """Whether the zip member name ``member`` would be unpacked outside the archive's folder:
+    an absolute path (``/x``, ``\\x``, ``C:x``) or one with a ``..`` part."""
+    parts = member.replace("\\", "/").split("/")
+    return member.startswith(("/", "\\")) or (len(member) > 1 and member[1] == ":") or ".." in parts
+
+
 def _check_ssp(ssp: Path | str) -> list[str]:
     """Problems of a packed SSP, each with its location; empty if all is well.
 
+    * no archive member leaves the archive's folder when unpacked (``../x``, ``/x``);
     * the SSD and every parameter set (inline in the SSD or a .ssv file in the archive) pass
       the SSP 1.0 XSD;
     * every component's FMU is in the archive; every connector exists in its FMU with the same
@@ -458,6 +466,10 @@ def _check_ssp(ssp: Path | str) -> list[str]:
     problems: list[str] = []
     with zipfile.ZipFile(ssp) as zf:
         archive = set(zf.namelist())
+        outside = [name for name in zf.namelist() if leaves_its_folder(name)]
+        if outside:         # fmpy unpacks every member: refused before anything else is read
+            return [f"{name}: an archive member whose path leaves the SSP's folder (absolute or "
+                    "with '..'); refusing to unpack it" for name in outside]
         if SSD_NAME not in archive:
             return [f"{SSD_NAME}: not in the archive"]
         ssd = zf.read(SSD_NAME)
