@@ -12,9 +12,16 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
-from wallmo.system.fmu_build import ROOT, SLAVES, build_all
-from wallmo.system.ssp import embed_profile
+#: This script's checkout.  Its src/ goes first on the path: the build reads the core, fmus/ and
+#: ssp/ of the checkout the imported wallmo lives in, and wallmo may be installed (editable)
+#: from another checkout, whose sources this script would otherwise build.
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "src"))
+
+from wallmo.system.fmu_build import ROOT, SLAVES, build_all  # noqa: E402
+from wallmo.system.ssp import embed_profile  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,6 +33,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reference", action="store_true",
                     help="also rewrite each FMU's reference result CSVs and readme variable table in fmus/")
     args = ap.parse_args(argv)
+    if ROOT != HERE:        # wallmo was imported from elsewhere before this script could choose
+        print(f"build_fmus: wallmo is imported from {ROOT}, not from this checkout {HERE}", file=sys.stderr)
+        return 1
     try:
         paths = build_all(args.out, args.force)
         for p in paths.values():

@@ -206,6 +206,23 @@ def test_the_build_says_what_it_rebuilt(built, tmp_path):
     assert rebuilt == ["WallMo.ssp"]
 
 
+def test_build_fmus_py_builds_its_own_checkout(built, tmp_path):
+    """A second checkout's build_fmus.py, run with the wallmo installed from this one, builds
+    the second checkout's sources (here its core, changed) into its own build/."""
+    second = tmp_path / "second"
+    for name in ("src", "fmus", "ssp"):
+        shutil.copytree(fmu_build.ROOT / name, second / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copy(fmu_build.ROOT / "build_fmus.py", second)
+    with open(second / "src" / "wallmo" / "params.py", "a") as f:
+        f.write("\n# the second checkout's own change\n")
+    p = subprocess.run([sys.executable, str(second / "build_fmus.py")], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=600)
+    assert p.returncode == 0, p.stderr
+    ours = second / "build" / "WallMoJoystick.fmu"
+    assert str(ours) in p.stdout.splitlines()
+    assert read_model_description(str(ours)).guid != read_model_description(str(built["WallMoJoystick"])).guid
+
+
 def test_only_changed_inputs_rebuild(tmp_path):
     core = tmp_path / "core"
     shutil.copytree(fmu_build.CORE_SRC, core, ignore=shutil.ignore_patterns("__pycache__"))
