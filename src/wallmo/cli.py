@@ -425,16 +425,24 @@ class ArgumentParser(argparse.ArgumentParser):
     option no parser knows is reported by the subcommand's parser, which points to its help."""
 
     def error(self, message: str):
+        # argparse leaves an unknown option to the top parser, whose help does not list it
+        sub = self._subcommand_parser() if message.startswith("unrecognized arguments") else None
+        if sub is not None:
+            sub.error(message)
         self.exit(USAGE_STATUS, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
-    def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> argparse.Namespace:
-        # argparse leaves an unknown option to the top parser, whose help does not list it
-        parsed, extras = self.parse_known_args(args, namespace)
-        if extras:
-            subcommands = [a for a in self._actions if isinstance(a, argparse._SubParsersAction)]
-            sub = subcommands[0].choices.get(getattr(parsed, "command", None)) if subcommands else None
-            (sub or self).error(f"unrecognized arguments: {' '.join(extras)}")
-        return parsed
+    def parse_known_args(self, args: Sequence[str] | None = None, namespace: Any = None):
+        parsed, extras = super().parse_known_args(args, namespace)
+        self._parsed = parsed           # for error(): the subcommand parse_args found
+        return parsed, extras
+
+    def _subcommand_parser(self) -> argparse.ArgumentParser | None:
+        """The parser of the subcommand the last parse found, if this parser has subcommands."""
+        command = getattr(getattr(self, "_parsed", None), "command", None)
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                return action.choices.get(command)
+        return None
 
 
 def parser() -> argparse.ArgumentParser:
