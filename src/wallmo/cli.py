@@ -478,8 +478,8 @@ def parser() -> argparse.ArgumentParser:
         h_int_option(p)
         p.add_argument("--payload", type=float, help="mass of link 3 with its glass [kg] (default 90)")
         p.add_argument("--s-max", type=float,
-                       help="the primitive's maximum path speed [m/s or rad/s]; for install use "
-                       "--set s_max=[MOVE,SLIDE,LIFT]")
+                       help="the primitive's maximum path speed [m/s or rad/s] (default: the scenario's, "
+                       "see `wallmo scenarios`); for install use --set s_max=[MOVE,SLIDE,LIFT]")
         profile_option(p, "the run lasts to its last row unless --stop-time is given")
         p.add_argument("--set", action="append", metavar="NAME=VALUE",
                        help="any other scenario parameter, the value as JSON or as `wallmo scenarios` "
