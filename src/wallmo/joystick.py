@@ -177,7 +177,7 @@ def validate_rows(rows: Iterable[Sequence[float]], source: str, lines: Sequence[
                                    f"(previous row has {tp!r} s)")
             rate = abs(a - ap) / (t - tp)
             if rate > ALPHA_RATE_MAX * (1 + 1e-9):
-                raise ProfileError(f"{where}: alpha jumps from {ap!r} to {a!r} in {t - tp!r} s, "
+                raise ProfileError(f"{where}: alpha jumps from {ap!r} to {a!r} in {t - tp:.6g} s, "
                                    f"a rate of {rate:.6g} 1/s > {ALPHA_RATE_MAX} 1/s allowed")
             if m != mp and (a != 0.0 or ap != 0.0):
                 raise ProfileError(f"{where}: mode changes from {mp} to {m} while alpha != 0 "

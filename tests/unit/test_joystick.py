@@ -60,6 +60,8 @@ def test_rate_limit_allows_full_deflection_at_the_limit():
     ("time,mode,alpha,knob\n-1,3,0,1\n", 2, "time = -1.0 s is negative"),
     # the jump is checked between rows, in either direction, and names both values
     ("time,mode,alpha,knob\n0,3,1,1\n0.01,3,0,1\n", 3, r"alpha jumps from 1.0 to 0.0 in 0.01 s, a rate of 100 1/s > 50.0 1/s"),
+    # the time between the rows without float noise (0.31 - 0.3 = 0.010000000000000009)
+    ("time,mode,alpha,knob\n0,3,0,1\n0.3,3,0,1\n0.31,3,1,1\n", 4, r"alpha jumps from 0.0 to 1.0 in 0.01 s, a rate"),
     # a mode change needs alpha = 0 on the row before as well as on its own row
     ("time,mode,alpha,knob\n0,3,0,1\n0.1,3,0.5,1\n0.2,1,0,1\n", 4, r"mode changes from 3 to 1 while alpha != 0 \(alpha = 0.5 -> 0.0\)"),
     ("time,mode,alpha,knob\n0,3,0,1\n0.1,2,0.5,1\n", 3, "mode changes from 3 to 2 while alpha != 0"),
