@@ -97,10 +97,14 @@ def runner(master: str) -> Callable[..., Run]:
 
 
 def default_ssp() -> Path:
-    """build/WallMo.ssp of this checkout, built first if anything changed."""
-    from .system.project import ensure_built
+    """build/WallMo.ssp of this checkout, built first if anything changed (RunError if this
+    installation has no checkout to build from)."""
+    from .system.project import ProjectError, ensure_built
 
-    return ensure_built()["ssp"]
+    try:
+        return ensure_built()["ssp"]
+    except ProjectError as e:
+        raise RunError(str(e)) from None
 
 
 def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", master: str = "fmpy", *,

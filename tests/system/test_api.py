@@ -97,6 +97,14 @@ def test_every_start_up_failure_is_a_run_error(built, call, text):
         assert e.value.detail == "fmi2ExitInitializationMode failed with status 3 (error)"
 
 
+def test_without_a_checkout_to_build_from_a_run_is_a_run_error(monkeypatch, tmp_path):
+    from wallmo.system.fmu_build import sources
+
+    monkeypatch.setattr(sources, "SUPPORT", tmp_path / "fmus" / "common" / "wallmo_fmu_support.py")
+    with pytest.raises(wallmo.RunError, match=r"cannot build the FMUs: .*wallmo_fmu_support\.py is missing"):
+        wallmo.run("lift")
+
+
 def test_compare_takes_no_single_strategy(built):
     with pytest.raises(TypeError, match=r"compare\(\) runs every strategy .* wallmo.run\(..., strategy=...\)"):
         wallmo.compare("lift", strategy="robust", ssp=built["ssp"])
@@ -145,7 +153,7 @@ def test_wallmo_api_is_reachable_and_all_names_the_readme_lists_are_exported():
     assert p.stdout.split() == ["wallmo.api", "True"]
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
-    names = set(re.findall(r"\bwallmo\.([A-Za-z_]\w*)", section)) - {"api"}
+    names = {n for n in re.findall(r"\bwallmo\.([A-Za-z_]\w*)", section) if not n.startswith("_")} - {"api"}
     assert {"FIELDS", "UNITS", "run", "RunFailed"} <= names
     assert names <= set(wallmo.__all__) and names <= set(wallmo.api.__all__)
     assert set(wallmo.api.__all__) == set(wallmo.__all__) - {"DEFAULT", "RobotParams", "simulate"}
