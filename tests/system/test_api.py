@@ -77,18 +77,28 @@ def test_errors_are_one_line(built):
         wallmo.run("lift", ssp=built["ssp"], payload="x")
 
 
-@pytest.mark.parametrize("call, text", [
-    (lambda ssp, fmu: wallmo.run("lift", master="nope", ssp=ssp), "master 'nope' is not one of fmpy, libcosim"),
-    (lambda ssp, fmu: wallmo.run("lift", ssp=ssp, fmus={"arm": fmu}), "no component 'arm'"),
-    (lambda ssp, fmu: wallmo.check_fmu("arm", fmu, ssp=ssp), "no component 'arm'"),
-    (lambda ssp, fmu: wallmo.check_fmu("plant", fmu, ssp=ssp, scenario="nope"), "unknown scenario 'nope'"),
+#: (what is called, what its one line says, the master it needs)
+START_UP_FAILURES = [
+    (lambda ssp, fmu: wallmo.run("lift", master="nope", ssp=ssp), "master 'nope' is not one of fmpy, libcosim", None),
+    (lambda ssp, fmu: wallmo.run("lift", ssp=ssp, fmus={"arm": fmu}), "no component 'arm'", None),
+    (lambda ssp, fmu: wallmo.check_fmu("arm", fmu, ssp=ssp), "no component 'arm'", None),
+    (lambda ssp, fmu: wallmo.check_fmu("plant", fmu, ssp=ssp, scenario="nope"), "unknown scenario 'nope'", None),
     (lambda ssp, fmu: wallmo.run("lift", ssp=ssp, payload=500.0),
-     "payload = 500.0 kg is outside the allowed range [40, 130] kg (before the first step)"),
-    (lambda ssp, fmu: wallmo.compare("lift", ssp=ssp, payload=500.0), "outside the allowed range"),
-])
-def test_every_start_up_failure_is_a_run_error(built, call, text):
+     "payload = 500.0 kg is outside the allowed range [40, 130] kg (before the first step)", None),
+    (lambda ssp, fmu: wallmo.run("lift", master="libcosim", ssp=ssp, payload=500.0),
+     "payload = 500.0 kg is outside the allowed range [40, 130] kg (before the first step)", "libcosimpy"),
+    (lambda ssp, fmu: wallmo.compare("lift", ssp=ssp, payload=500.0), "outside the allowed range", None),
+]
+
+
+@pytest.mark.parametrize("call, text, needs", START_UP_FAILURES,
+                         ids=["master", "component", "check_fmu component", "check_fmu scenario", "payload",
+                              "payload libcosim", "compare payload"])
+def test_every_start_up_failure_is_a_run_error(built, call, text, needs):
     """A plain RunError, one line; not RunFailed (that is a run that made steps); the FMI call
     and status of a refused value are the error's detail, not its message."""
+    if needs:
+        pytest.importorskip(needs)
     with pytest.raises(wallmo.RunError) as e:
         call(built["ssp"], built["WallMoPlant"])
     assert type(e.value) is wallmo.RunError and text in str(e.value) and "\n" not in str(e.value)
