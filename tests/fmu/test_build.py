@@ -211,7 +211,8 @@ def test_build_fmus_py_builds_its_own_checkout(built, tmp_path):
     the second checkout's sources (here its core, changed) into its own build/."""
     second = tmp_path / "second"
     for name in ("src", "fmus", "ssp"):
-        shutil.copytree(fmu_build.ROOT / name, second / name, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        shutil.copytree(fmu_build.ROOT / name, second / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     shutil.copy(fmu_build.ROOT / "build_fmus.py", second)
     with open(second / "src" / "wallmo" / "params.py", "a") as f:
         f.write("\n# the second checkout's own change\n")

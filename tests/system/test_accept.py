@@ -126,7 +126,8 @@ def test_a_k_expression_matching_no_case_says_so(built, tmp_path):
     assert "Traceback" not in p.stderr + p.stdout
 
 
-@pytest.mark.parametrize("where, text", [("a_file/junit.xml", "a_file: File exists"), ("a_folder", "a_folder: is a folder")])
+@pytest.mark.parametrize("where, text", [("a_file/junit.xml", "a_file: File exists"),
+                                         ("a_folder", "a_folder: is a folder")])
 def test_an_unwritable_junitxml_is_refused_before_the_suite_runs(built, tmp_path, where, text):
     (tmp_path / "a_file").write_text("not a folder")
     (tmp_path / "a_folder").mkdir()

@@ -158,8 +158,8 @@ def test_wallmo_api_is_reachable_and_all_names_the_readme_lists_are_exported():
     import re
     from pathlib import Path
 
-    p = subprocess.run([sys.executable, "-c", "import wallmo; print(wallmo.api.__name__, wallmo.api.run is wallmo.run)"],
-                       capture_output=True, text=True, check=True)
+    code = "import wallmo; print(wallmo.api.__name__, wallmo.api.run is wallmo.run)"
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert p.stdout.split() == ["wallmo.api", "True"]
     readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
     section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]

@@ -216,7 +216,8 @@ def test_help_gives_the_ranges_and_limits(command):
 def test_sweep_help_lists_only_the_options_sweep_has():
     """Its --profile does not promise a --stop-time it does not take, nor does it list --fmu."""
     text = run_ok("sweep", "--help").stdout
-    assert "--stop-time" not in text and "--fmu" not in text and "each case lasts to its last row" in " ".join(text.split())
+    assert "--stop-time" not in text and "--fmu" not in text
+    assert "each case lasts to its last row" in " ".join(text.split())
 
 
 def test_scenarios_prints_each_default_as_the_run_takes_it(built, tmp_path):

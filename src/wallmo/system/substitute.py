@@ -18,8 +18,8 @@ import zipfile
 from pathlib import Path
 from typing import Any, Mapping
 
-from .ssp import (COMPONENTS, MODEL_DESCRIPTION, SSD_NAME, _model_variables, _ssv_value_element, variable_unit, check_parameters,
-                  connector_problem, parse_xml, read_zip, ssd_connectors, write_zip)
+from .ssp import (COMPONENTS, MODEL_DESCRIPTION, SSD_NAME, _model_variables, _ssv_value_element, variable_unit,
+                  check_parameters, connector_problem, parse_xml, read_zip, ssd_connectors, write_zip)
 from .text import error_line
 
 
