@@ -193,6 +193,37 @@ def test_build_is_idempotent(built):
     assert {k: (p.stat().st_mtime_ns, p.read_bytes()) for k, p in again.items()} == before
 
 
+def test_the_build_says_what_it_rebuilt(built, tmp_path):
+    """Nothing when all is up to date; the SSP alone when only it is missing (the CLI's
+    `wallmo build` prints this list, or "up to date")."""
+    out = tmp_path / "out"
+    shutil.copytree(built["ssp"].parent, out, ignore=shutil.ignore_patterns("*.lock"))
+    rebuilt: list[str] = []
+    fmu_build.build_all(out, sync_sources=False, rebuilt=rebuilt)
+    assert rebuilt == []
+    (out / "WallMo.ssp").unlink()
+    fmu_build.build_all(out, sync_sources=False, rebuilt=rebuilt)
+    assert rebuilt == ["WallMo.ssp"]
+
+
+def test_build_fmus_py_builds_its_own_checkout(built, tmp_path):
+    """A second checkout's build_fmus.py, run with the wallmo installed from this one, builds
+    the second checkout's sources (here its core, changed) into its own build/."""
+    second = tmp_path / "second"
+    for name in ("src", "fmus", "ssp"):
+        shutil.copytree(fmu_build.ROOT / name, second / name,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+    shutil.copy(fmu_build.ROOT / "build_fmus.py", second)
+    with open(second / "src" / "wallmo" / "params.py", "a") as f:
+        f.write("\n# the second checkout's own change\n")
+    p = subprocess.run([sys.executable, str(second / "build_fmus.py")], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=600)
+    assert p.returncode == 0, p.stderr
+    ours = second / "build" / "WallMoJoystick.fmu"
+    assert str(ours) in p.stdout.splitlines()
+    assert read_model_description(str(ours)).guid != read_model_description(str(built["WallMoJoystick"])).guid
+
+
 def test_only_changed_inputs_rebuild(tmp_path):
     core = tmp_path / "core"
     shutil.copytree(fmu_build.CORE_SRC, core, ignore=shutil.ignore_patterns("__pycache__"))

@@ -90,13 +90,79 @@ def test_broken_ssp_is_one_line(broken, tmp_path, command, case, texts):
     (["run", "lift", "--set", "q0=3"], ["scenario 'lift': q0 = 3 is not allowed; need 3 numbers [rad, m, rad]"]),
     (["run", "lift", "--set", "q0=[2, 0.8, 0.4]"], ["q1 = 2 rad is outside the joint range"]),
     (["run", "lift", "--payload", "500"],
-     ["WallMoPlant 'plant': error: payload = 500.0 kg is outside the allowed range [40, 130] kg",
-      "fmi2ExitInitializationMode failed with status 3 (error)"]),
+     ["wallmo: error: WallMoPlant 'plant': error: payload = 500.0 kg is outside the allowed range "
+      "[40, 130] kg (before the first step)"]),
     (["run", "lift", "--set", "novalue"], ["--set 'novalue': expected NAME=VALUE"]),
     (["compare", "nope"], ["unknown scenario 'nope'"]),
 ])
 def test_unknown_scenario_or_parameter_is_one_line(built, tmp_path, args, texts):
     one_line_error(wallmo(*args, "--ssp", str(built["ssp"]), "--out", str(tmp_path / "o")), *texts)
+
+
+@pytest.mark.parametrize("member", ["../x.txt", "/tmp/x.txt", "resources/../../x.txt"])
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_an_ssp_member_leaving_its_folder_is_refused(built, tmp_path, command, member):
+    ssp = copy_ssp(built["ssp"], tmp_path / "escape.ssp")
+    with zipfile.ZipFile(ssp, "a") as z:
+        z.writestr(zipfile.ZipInfo(member), b"outside")
+    with zipfile.ZipFile(ssp) as z:
+        assert member in z.namelist()
+    text = f"{member}: an archive member whose path leaves the SSP's folder"
+    if command == "check":
+        p = wallmo("check", str(ssp))
+        assert p.returncode == 1 and "Traceback" not in p.stdout + p.stderr
+        assert p.stdout.splitlines() == [f"{ssp}: {text} (absolute or with '..'); refusing to unpack it",
+                                         f"{ssp}: 1 problem(s)"]
+    else:
+        one_line_error(wallmo("run", "lift", "--ssp", str(ssp), "--out", str(tmp_path / "o")),
+                       f"escape.ssp is inconsistent: {text}")
+        assert not (tmp_path / "o").exists()
+
+
+def test_an_out_of_range_value_in_a_parameter_set_has_no_float_noise(built, tmp_path):
+    ssv = "resources/lift.ssv"
+    with zipfile.ZipFile(built["ssp"]) as z:
+        text = z.read(ssv).decode()
+    start = text.index('name="plant.q3_0"')
+    value = text.index('value="', start) + len('value="')
+    edited = text[:value] + "2.0707963267948966" + text[text.index('"', value):]
+    ssp = copy_ssp(built["ssp"], tmp_path / "noisy.ssp", replace={ssv: edited.encode()})
+    p = wallmo("check", str(ssp))
+    assert p.returncode == 1
+    assert "plant.q3_0 = 2.0708 is outside plant.q3_0's range [0, 1.5708]" in p.stdout, p.stdout
+    assert "2.0707963267948966" not in p.stdout
+
+
+def test_a_refused_value_names_the_component_without_the_fmi_plumbing(built, tmp_path):
+    line = one_line_error(wallmo("run", "lift", "--payload", "500", "--ssp", str(built["ssp"]),
+                                 "--out", str(tmp_path / "o")), "'plant'", "payload = 500.0 kg")
+    assert "fmi2" not in line and "status" not in line and "after 0 of" not in line
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(built, tmp_path_factory):
+    """Files that are not FMUs: not a zip, a truncated FMU, a zip without modelDescription.xml."""
+    d = tmp_path_factory.mktemp("bad_fmus")
+    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
+    data = built["WallMoController"].read_bytes()
+    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
+    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
+        z.writestr("resources/readme.txt", "no model description here")
+    return d
+
+
+@pytest.mark.parametrize("name, text", [
+    ("not_a_zip.fmu", "not_a_zip.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+    ("truncated.fmu", "truncated.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
+    ("no_md.fmu", "no_md.fmu: not an FMU: the archive has no modelDescription.xml (for the controller)"),
+])
+@pytest.mark.parametrize("command", ["run", "check"])
+def test_a_file_that_is_not_an_fmu_is_one_line(built, bad_fmus, tmp_path, command, name, text):
+    fmu = f"controller={bad_fmus / name}"
+    args = (["run", "lift", "--ssp", str(built["ssp"]), "--fmu", fmu, "--out", str(tmp_path / "o")]
+            if command == "run" else ["check", str(built["ssp"]), "--fmu", fmu])
+    one_line_error(wallmo(*args), text)
+    assert not (tmp_path / "o").exists()
 
 
 def test_missing_ssp_is_one_line(tmp_path):
@@ -260,3 +326,16 @@ def test_ctrl_c_in_a_python_program_that_runs_the_ssp(built, tmp_path):
                        text=True, env={**os.environ, "WALLMO_SIGINT_MARK": str(mark)}, timeout=600)
     assert mark.read_text().split() == ["instantiate"]
     assert (p.returncode, p.stdout, p.stderr) == (0, "KeyboardInterrupt\n", "")
+
+
+def test_a_failed_fmi_call_reads_cleanly_with_or_without_the_fmus_words():
+    """What the FMU said, naming the component, and the call in the detail; when the FMU said
+    nothing the call is the message, without fmpy's full stop ("(fatal). at t = ...")."""
+    e = Exception("fmi2DoStep failed with status 4 (fatal).")
+    assert run_mod.fmu_error(e, "", "", "plant") == ("plant: fmi2DoStep failed with status 4 (fatal)",
+                                                      "fmi2DoStep failed with status 4 (fatal)")
+    said, call = run_mod.fmu_error(e, "WallMoPlant 'plant': error: q2 = 3 m is outside its range\n", "", "plant")
+    assert (said, call) == ("WallMoPlant 'plant': error: q2 = 3 m is outside its range",
+                            "fmi2DoStep failed with status 4 (fatal)")
+    said, _ = run_mod.fmu_error(e, "", "[INFO] starting\n[ERROR] stick lost\n", "joystick")
+    assert said == "joystick: stick lost"
