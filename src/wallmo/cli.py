@@ -269,6 +269,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     print(f"sweep: {len(cases)} cases on {where}", flush=True)
     try:
         rows = sweep.run_sweep(cases, ssp, client, profile=profile)
+    except KeyboardInterrupt:
+        # dask's own tasks cut short (the SSP on its way to the workers, say) would each log
+        # "Task exception was never retrieved" with a traceback as the client closes
+        import logging
+
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
+        raise
     finally:
         sweep.close_client(client)
     written = sweep.write_table(rows, out / "sweep.csv")

@@ -123,6 +123,15 @@ def _arm(phase: str) -> None:
     elif phase == "sweep-start":
         import dask.distributed
         _before(dask.distributed, "LocalCluster", phase)    # while the workers start
+    elif phase == "sweep-scatter":
+        import distributed
+        scatter = distributed.Client._scatter
+
+        async def _scatter(self, *args, **kwargs):       # on dask's loop: the SSP on its way
+            _signal(phase)
+            return await scatter(self, *args, **kwargs)
+
+        distributed.Client._scatter = _scatter
     elif phase == "exit":
         from wallmo import cli
         _after(cli, "main", phase)

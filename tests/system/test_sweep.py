@@ -161,11 +161,12 @@ def test_ctrl_c_ends_a_sweep_cleanly(built, tmp_path):
     assert not (tmp_path / "sweep.csv").exists()
 
 
-def test_ctrl_c_while_the_sweep_starts_its_workers(built, tmp_path):
-    """SIGINT while the LocalCluster starts (its workers must not see it): the workers are
-    ended, one line, status 130."""
+@pytest.mark.parametrize("phase", ["sweep-start", "sweep-scatter"])
+def test_ctrl_c_while_the_sweep_starts(built, tmp_path, phase):
+    """SIGINT while the LocalCluster starts (its workers must not see it), and while the SSP goes
+    to the workers: the workers are ended, one line, status 130."""
     from tests.system.test_cli_errors import interrupted_at
 
-    interrupted_at("sweep-start", tmp_path, "sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path),
+    interrupted_at(phase, tmp_path, "sweep", "--ssp", str(built["ssp"]), "--out", str(tmp_path),
                    "--workers", "2", "--payloads", "2", "--strategy", "nominal")
     assert not (tmp_path / "sweep.csv").exists()
