@@ -18,9 +18,22 @@ def built(tmp_path_factory, worker_id) -> dict[str, Path]:
     Set WALLMO_FMU_BUILD to a folder to build there (and reuse it across runs);
     by default a fresh temporary folder is used.
     """
-    shared = tmp_path_factory.getbasetemp() if worker_id == "master" else tmp_path_factory.getbasetemp().parent
-    out = os.environ.get("WALLMO_FMU_BUILD") or shared / "fmu_build"
+    out = os.environ.get("WALLMO_FMU_BUILD") or shared_folder(tmp_path_factory, worker_id) / "fmu_build"
     return fmu_build.build_all(out, sync_sources=False)
+
+
+@pytest.fixture(scope="session")
+def built_windows(tmp_path_factory, worker_id) -> dict[str, Path]:
+    """As :func:`built`, with the Windows front end as each FMU's binaries/win64 (zig's first
+    Windows compile on a machine takes minutes; zig keeps it in its cache)."""
+    out = shared_folder(tmp_path_factory, worker_id) / "fmu_build_windows"
+    return fmu_build.build_all(out, sync_sources=False, windows=True)
+
+
+def shared_folder(tmp_path_factory, worker_id: str) -> Path:
+    """The test run's temporary folder that every xdist worker sees."""
+    base = tmp_path_factory.getbasetemp()
+    return base if worker_id == "master" else base.parent
 
 
 # pythonfmu 0.7.0's native FMU library can corrupt the heap while the interpreter tears

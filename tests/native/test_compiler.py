@@ -89,7 +89,7 @@ def test_without_zig_the_windows_binary_stays_pythonfmus_and_the_build_says_so(m
     pythonfmu_dll = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
                      / "pythonfmu-export.dll").read_bytes()
     for model in ("WallMoJoystick", "WallMoController"):
-        entries = ssp_module.read_zip(fmu_build.build_fmu(model, tmp_path, force=True))
+        entries = ssp_module.read_zip(fmu_build.build_fmu(model, tmp_path, force=True, windows=True))
         assert entries[f"binaries/win64/{model}.dll"] == pythonfmu_dll
         assert f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}" not in entries
         assert f"binaries/linux64/{model}{fmi_status.INNER_SUFFIX}" in entries   # Linux is wrapped still
@@ -97,15 +97,29 @@ def test_without_zig_the_windows_binary_stays_pythonfmus_and_the_build_says_so(m
     incremental._say_once.cache_clear()
 
 
-def test_the_fmus_ship_the_front_end_for_windows(built):
-    """binaries/win64/<model>.dll is the front end (a DLL that knows WALLMO_PYTHON_LIBRARY and
-    names pythonfmu's DLL beside it), and pythonfmu's own DLL is <model>_pythonfmu.dll."""
+def test_the_default_build_keeps_pythonfmus_dll_for_windows(built):
+    """A build for wallmo's own runs (``wallmo run``, the test suite) never pays for zig's Windows
+    compile: binaries/win64 is pythonfmu's DLL as it came."""
     import pythonfmu
 
     pythonfmu_dll = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
                      / "pythonfmu-export.dll").read_bytes()
     for model in MODELS:
         entries = ssp_module.read_zip(built[model])
+        assert entries[f"binaries/win64/{model}.dll"] == pythonfmu_dll
+        assert f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}" not in entries
+
+
+def test_the_fmus_ship_the_front_end_for_windows(built_windows):
+    """A build with ``windows``: binaries/win64/<model>.dll is the front end (a DLL that knows
+    WALLMO_PYTHON_LIBRARY and names pythonfmu's DLL beside it), and pythonfmu's own DLL is
+    <model>_pythonfmu.dll."""
+    import pythonfmu
+
+    pythonfmu_dll = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "win64"
+                     / "pythonfmu-export.dll").read_bytes()
+    for model in MODELS:
+        entries = ssp_module.read_zip(built_windows[model])
         front = entries[f"binaries/win64/{model}.dll"]
         inner = entries[f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}"]
         assert inner == pythonfmu_dll and front[:2] == b"MZ"

@@ -76,7 +76,7 @@ def max_relative_difference(a: list[list[float]], b: list[list[float]]) -> float
 
 
 @pytest.mark.parametrize("model", ["WallMoJoystick", "WallMoPlant", "WallMoController"])
-def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hosts, tmp_path, model):
+def test_windows_front_end_under_wine_matches_linux(built_windows, wine, python_dll, hosts, tmp_path, model):
     """The model alone on its reference case: the Windows host under wine, whose
     FMU starts the embeddable CPython, gives the Linux host's result within 1e-9 relative.
     The host's environment also names a PYTHONHOME and a PYTHONPATH whose json module raises:
@@ -85,7 +85,7 @@ def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hos
     poisoned = tmp_path / "poisoned"
     poisoned.mkdir()
     (poisoned / "json.py").write_text("raise ImportError('PYTHONPATH was read')\n")
-    plan = host.alone_plan(model, built[model], tmp_path / "fmu", tmp_path / "plan.txt", logging=True)
+    plan = host.alone_plan(model, built_windows[model], tmp_path / "fmu", tmp_path / "plan.txt", logging=True)
     linux = host.run(linux_host, plan, tmp_path / "linux.csv", cwd=tmp_path)
     assert linux.returncode == 0, linux.stderr
     wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
@@ -104,13 +104,13 @@ def test_windows_front_end_under_wine_matches_linux(built, wine, python_dll, hos
     assert worst <= REL
 
 
-def test_windows_front_end_refuses_a_bad_parameter_as_linux_does(built, wine, python_dll, hosts, tmp_path):
+def test_windows_front_end_refuses_a_bad_parameter_as_linux_does(built_windows, wine, python_dll, hosts, tmp_path):
     """h_int = 0 (below its minimum): both front ends return fmi2Error from
     fmi2ExitInitializationMode, where the slave checks it, with the slave's message, as the
     host reports (pythonfmu's own DLL returns fmi2OK there, and fmi2Discard from the first step)."""
     linux_host, windows_host = hosts
-    plan = host.alone_plan("WallMoPlant", built["WallMoPlant"], tmp_path / "fmu", tmp_path / "plan.txt", steps=2)
-    m = host.Model(built["WallMoPlant"], tmp_path / "fmu")
+    plan = host.alone_plan("WallMoPlant", built_windows["WallMoPlant"], tmp_path / "fmu", tmp_path / "plan.txt", steps=2)
+    m = host.Model(built_windows["WallMoPlant"], tmp_path / "fmu")
     plan.write_text(plan.read_text() + f"param a {m.ref('h_int')} 0.0\n")
     linux = host.run(linux_host, plan, tmp_path / "linux.csv", cwd=tmp_path)
     wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
@@ -124,11 +124,11 @@ def test_windows_front_end_refuses_a_bad_parameter_as_linux_does(built, wine, py
         assert "fmi2DoStep" not in p.stderr
 
 
-def test_windows_front_end_says_what_python_it_needs(built, wine, hosts, tmp_path):
+def test_windows_front_end_says_what_python_it_needs(built_windows, wine, hosts, tmp_path):
     """No Python in the host and WALLMO_PYTHON_LIBRARY unset: fmi2Instantiate logs one fatal
     message saying what to set, and returns NULL (no crash)."""
     _, windows_host = hosts
-    plan = host.alone_plan("WallMoJoystick", built["WallMoJoystick"], tmp_path / "fmu", tmp_path / "plan.txt",
+    plan = host.alone_plan("WallMoJoystick", built_windows["WallMoJoystick"], tmp_path / "fmu", tmp_path / "plan.txt",
                            steps=2)
     wplan = winelib.windows_plan(plan, tmp_path / "plan_windows.txt")
     run = wine.run(winelib.windows_path(windows_host), winelib.windows_path(wplan),

@@ -33,9 +33,10 @@ machine.  The FMI headers are fmpy's copies of the standard ones.
 
 The Windows front end is the same C source cross-compiled by zig's clang for
 x86_64-windows-gnu (:func:`windows_compiler`; zig links its own mingw-w64 runtime,
-built into zig's cache by the first Windows compile, which takes minutes).  Where
-zig cannot be had the build says so in one line and leaves pythonfmu's DLL as it is
-(there a bad input gives fmi2OK, and fmi2Discard from the next step).
+built into zig's cache by the first Windows compile, which takes minutes), in a build
+that asks for it (``fmu_build.build_all(..., windows=True)``).  Elsewhere, and where
+zig cannot be had (the build then says so in one line), binaries/win64 is pythonfmu's
+DLL as it is (there a bad input gives fmi2OK, and fmi2Discard from the next step).
 """
 from __future__ import annotations
 

@@ -66,11 +66,12 @@ def _pythonfmu_version() -> str:
     return pythonfmu.__version__
 
 
-def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC) -> str:
-    """Hash of everything an FMU is built from."""
+def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC, windows: bool = False) -> str:
+    """Hash of everything an FMU is built from (``windows``: with the Windows front end)."""
     chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), *build_code(),
               _pythonfmu_version().encode(), FMI_STATUS_SRC.read_bytes(), fmi_status.compiler_id().encode(),
-              fmi_status.windows_compiler_id().encode(), str(fmi_status.build_python_library()).encode()]
+              (fmi_status.windows_compiler_id() if windows else "win64: pythonfmu's DLL").encode(),
+              str(fmi_status.build_python_library()).encode()]
     for rel, data in core_files(core_src):
         chunks += [rel.encode(), data]
     return digest(chunks)
@@ -91,15 +92,18 @@ def _windows_front_end(model_description: bytes) -> bytes | None:
 
 
 def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
-              core_src: Path = CORE_SRC, _state: dict | None = None, rebuilt: list[str] | None = None) -> Path:
+              core_src: Path = CORE_SRC, _state: dict | None = None, rebuilt: list[str] | None = None,
+              windows: bool = False) -> Path:
     """Build ``out_dir/<model>.fmu`` unless it is up to date; return its path.  The file's
-    name is appended to ``rebuilt`` if it was built."""
+    name is appended to ``rebuilt`` if it was built.  With ``windows`` its binaries/win64 is
+    the front end too (zig's first Windows compile takes minutes: only a build for other
+    tools asks for it); without, pythonfmu's own DLL."""
     require_sources()
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / f"{model}.fmu"
     state = _load_state(out_dir) if _state is None else _state
-    inputs = fmu_inputs_hash(model, core_src)
+    inputs = fmu_inputs_hash(model, core_src, windows)
     if not force and _up_to_date(state, dest, inputs):
         return dest
     check_imports([(str(SLAVES[model]), SLAVES[model].read_bytes()), (str(SUPPORT), SUPPORT.read_bytes())],
@@ -139,7 +143,7 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
     # the front end checks value references against the final modelDescription.xml
     md = entries["modelDescription.xml"]
     entries = fmi_status.wrap_binaries(entries, model, fmi_status.compile_library(FMI_STATUS_SRC, md),
-                                       fmi_status.build_python_library(), _windows_front_end(md))
+                                       fmi_status.build_python_library(), _windows_front_end(md) if windows else None)
     write_zip(dest, entries)
     state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
     if rebuilt is not None:
@@ -150,11 +154,12 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
 
 
 def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True,
-              rebuilt: list[str] | None = None) -> dict[str, Path]:
+              rebuilt: list[str] | None = None, windows: bool = False) -> dict[str, Path]:
     """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
     if relative); rebuild only what changed.  With ``sync_sources`` also refresh the
     generated files in ssp/.  Returns {model name or 'ssp': path}; the names of the files
-    built are appended to ``rebuilt`` (none: everything was up to date).
+    built are appended to ``rebuilt`` (none: everything was up to date).  ``windows``: the
+    FMUs' binaries/win64 is the front end too (see :func:`build_fmu`).
     """
     require_sources()
     out_dir = Path(out_dir)
@@ -162,12 +167,14 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
         out_dir = ROOT / out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(out_dir / LOCK_FILE):     # another process building into the same folder waits
-        return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt)
+        return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt, windows)
 
 
-def _build_all(out_dir: Path, force: bool, sync_sources: bool, rebuilt: list[str]) -> dict[str, Path]:
+def _build_all(out_dir: Path, force: bool, sync_sources: bool, rebuilt: list[str],
+               windows: bool) -> dict[str, Path]:
     state = _load_state(out_dir)
-    paths = {model: build_fmu(model, out_dir, force, _state=state, rebuilt=rebuilt) for model in SLAVES}
+    paths = {model: build_fmu(model, out_dir, force, _state=state, rebuilt=rebuilt, windows=windows)
+             for model in SLAVES}
     sources = ssp_sources()
     if sync_sources:
         sync_ssp_sources()
