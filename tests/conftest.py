@@ -41,3 +41,16 @@ def shared_folder(tmp_path_factory, worker_id: str) -> Path:
 # in 40 here, after every test has passed; PythonFMU issue #228 reports the same).  End
 # the test process with its real exit status before that teardown (the acceptance suite's hooks).
 from wallmo.acceptance.plugin import pytest_sessionfinish, pytest_unconfigure  # noqa: E402, F401
+
+
+@pytest.fixture(autouse=True)
+def sigint_left_as_it_was():
+    """A test leaves this process's SIGINT as it found it (its handler, not blocked): the
+    programs the next tests start inherit a blocked or ignored SIGINT, and their Ctrl-C tests
+    would then wait for a run's end."""
+    import signal
+
+    before = signal.getsignal(signal.SIGINT), signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    yield
+    after = signal.getsignal(signal.SIGINT), signal.SIGINT in signal.pthread_sigmask(signal.SIG_BLOCK, [])
+    assert after == before, f"SIGINT (handler, blocked) was {before}, the test left {after}"

@@ -6,6 +6,7 @@ installed before the command line, numpy, fmpy and the FMUs are imported.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import os
 import sys
@@ -39,6 +40,10 @@ def script() -> None:
         traceback.print_exc()
         status = 1
     interrupts.hold()                   # the end: an interrupt now is only counted
+    # what a normal exit runs before the teardown: multiprocessing's clean-up among it, which
+    # tells its resource tracker of the semaphores a sweep's cluster made (else the tracker
+    # warns of "leaked semaphore objects" after a sweep cut short)
+    atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(OSError):   # e.g. a closed pipe
             stream.flush()

@@ -139,7 +139,15 @@ def _arm(phase: str) -> None:
         raise SystemExit(f"sigint_at: unknown phase {phase!r}")
 
 
+def as_from_a_terminal() -> None:
+    """SIGINT as a program started from a terminal has it (not blocked, Python's handler),
+    whatever the test process that started this one had."""
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 if __name__ == "__main__":
+    as_from_a_terminal()
     _arm(sys.argv[1])
     sys.argv = ["wallmo", *sys.argv[2:]]
     from wallmo.console import script

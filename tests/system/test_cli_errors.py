@@ -317,7 +317,8 @@ def test_ctrl_c_in_wallmo_build(tmp_path):
 def test_ctrl_c_in_a_python_program_that_runs_the_ssp(built, tmp_path):
     """A Python program calling wallmo.run keeps its own handler: a SIGINT inside an FMU's
     fmi2Instantiate reaches it as KeyboardInterrupt from wallmo.run, not as a failed FMU."""
-    code = ("import os, sys; from tests.system import sigint_at; sigint_at._arm('instantiate'); import wallmo\n"
+    code = ("import os, sys; from tests.system import sigint_at\n"
+            "sigint_at.as_from_a_terminal(); sigint_at._arm('instantiate'); import wallmo\n"
             "try:\n    wallmo.run('install', ssp=sys.argv[1], stop_time=60)\n"
             "except KeyboardInterrupt:\n    print('KeyboardInterrupt', flush=True)\n"
             "os._exit(0)\n")
