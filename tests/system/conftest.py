@@ -29,3 +29,18 @@ def candidates(built, tmp_path_factory) -> dict[str, Path]:
     found["own_stick"] = c.edited_copy(found["failing"], out / "OwnStick.fmu",
                                        lambda r: c.variable(r, "scenario").set("name", "session"))
     return found
+
+
+@pytest.fixture(scope="module")
+def bad_fmus(built, tmp_path_factory) -> Path:
+    """A folder of files that are not FMUs: not_a_zip.fmu, truncated.fmu (half of our controller)
+    and no_md.fmu (a zip without modelDescription.xml)."""
+    import zipfile
+
+    d = tmp_path_factory.mktemp("bad_fmus")
+    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
+    data = built["WallMoController"].read_bytes()
+    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
+    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
+        z.writestr("resources/readme.txt", "no model description here")
+    return d

@@ -120,20 +120,6 @@ def test_compare_takes_no_single_strategy(built):
         wallmo.compare("lift", strategy="robust", ssp=built["ssp"])
 
 
-@pytest.fixture(scope="module")
-def bad_fmus(built, tmp_path_factory):
-    """Files that are not FMUs: not a zip, a truncated FMU, a zip without modelDescription.xml."""
-    import zipfile
-
-    d = tmp_path_factory.mktemp("bad_fmus")
-    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
-    data = built["WallMoPlant"].read_bytes()
-    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
-    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
-        z.writestr("resources/readme.txt", "no model description here")
-    return d
-
-
 #: Each bad FMU file and what its one line says.
 BAD_FMUS = [("not_a_zip.fmu", "not_a_zip.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
             ("truncated.fmu", "truncated.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),

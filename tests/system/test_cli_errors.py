@@ -139,18 +139,6 @@ def test_a_refused_value_names_the_component_without_the_fmi_plumbing(built, tmp
     assert "fmi2" not in line and "status" not in line and "after 0 of" not in line
 
 
-@pytest.fixture(scope="module")
-def bad_fmus(built, tmp_path_factory):
-    """Files that are not FMUs: not a zip, a truncated FMU, a zip without modelDescription.xml."""
-    d = tmp_path_factory.mktemp("bad_fmus")
-    (d / "not_a_zip.fmu").write_bytes(b"not an FMU at all\n")
-    data = built["WallMoController"].read_bytes()
-    (d / "truncated.fmu").write_bytes(data[: len(data) // 2])
-    with zipfile.ZipFile(d / "no_md.fmu", "w") as z:
-        z.writestr("resources/readme.txt", "no model description here")
-    return d
-
-
 @pytest.mark.parametrize("name, text", [
     ("not_a_zip.fmu", "not_a_zip.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
     ("truncated.fmu", "truncated.fmu: not a zip archive, so not an FMU (corrupt or truncated?)"),
