@@ -110,6 +110,7 @@ def test_the_default_build_keeps_pythonfmus_dll_for_windows(built):
         assert f"binaries/win64/{model}{fmi_status.INNER_SUFFIX_WIN64}" not in entries
 
 
+@pytest.mark.long          # zig's first Windows compile in a new environment: minutes
 def test_the_fmus_ship_the_front_end_for_windows(built_windows):
     """A build with ``windows``: binaries/win64/<model>.dll is the front end (a DLL that knows
     WALLMO_PYTHON_LIBRARY and names pythonfmu's DLL beside it), and pythonfmu's own DLL is
