@@ -24,6 +24,7 @@ from .bundle import CORE_DIR, SLAVE_IMPORTS, check_imports, core_bundle_id, core
     stage_slave_source, support_module_name, support_problems
 from .loaders import initial_dependencies, load_bundled_core, variables
 from .model_description import postprocess_model_description
+from .runtime import runtime_entries, runtime_id
 from .sources import CORE_SRC, FMI_STATUS_SRC, ROOT, SLAVES, SUPPORT, require_sources
 from .ssd import pack_ssp, ssp_sources, sync_ssp_sources
 
@@ -66,12 +67,16 @@ def _pythonfmu_version() -> str:
     return pythonfmu.__version__
 
 
-def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC, windows: bool = False) -> str:
-    """Hash of everything an FMU is built from (``windows``: with the Windows front end)."""
+def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC, windows: bool = False,
+                    portable: bool = False) -> str:
+    """Hash of everything an FMU is built from (``windows``: with the Windows front end;
+    ``portable``: with both front ends and the bundled runtimes)."""
+    windows = windows or portable
     chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), *build_code(),
               _pythonfmu_version().encode(), FMI_STATUS_SRC.read_bytes(), fmi_status.compiler_id().encode(),
               (fmi_status.windows_compiler_id() if windows else "win64: pythonfmu's DLL").encode(),
-              str(fmi_status.build_python_library()).encode()]
+              (f"portable: {runtime_id('linux64')}; {runtime_id('win64')}" if portable
+               else str(fmi_status.build_python_library())).encode()]
     for rel, data in core_files(core_src):
         chunks += [rel.encode(), data]
     return digest(chunks)
@@ -93,17 +98,20 @@ def _windows_front_end(model_description: bytes) -> bytes | None:
 
 def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
               core_src: Path = CORE_SRC, _state: dict | None = None, rebuilt: list[str] | None = None,
-              windows: bool = False) -> Path:
+              windows: bool = False, portable: bool = False) -> Path:
     """Build ``out_dir/<model>.fmu`` unless it is up to date; return its path.  The file's
     name is appended to ``rebuilt`` if it was built.  With ``windows`` its binaries/win64 is
     the front end too (zig's first Windows compile takes minutes: only a build for other
-    tools asks for it); without, pythonfmu's own DLL."""
+    tools asks for it); without, pythonfmu's own DLL.  ``portable`` (implies ``windows``):
+    each platform also carries its CPython runtime (:mod:`.runtime`), and nothing of the
+    build machine (no recorded Python path) is in the FMU."""
     require_sources()
+    windows = windows or portable
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     dest = out_dir / f"{model}.fmu"
     state = _load_state(out_dir) if _state is None else _state
-    inputs = fmu_inputs_hash(model, core_src, windows)
+    inputs = fmu_inputs_hash(model, core_src, windows, portable)
     if not force and _up_to_date(state, dest, inputs):
         return dest
     check_imports([(str(SLAVES[model]), SLAVES[model].read_bytes()), (str(SUPPORT), SUPPORT.read_bytes())],
@@ -143,7 +151,11 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
     # the front end checks value references against the final modelDescription.xml
     md = entries["modelDescription.xml"]
     entries = fmi_status.wrap_binaries(entries, model, fmi_status.compile_library(FMI_STATUS_SRC, md),
-                                       fmi_status.build_python_library(), _windows_front_end(md) if windows else None)
+                                       None if portable else fmi_status.build_python_library(),
+                                       _windows_front_end(md) if windows else None)
+    if portable:
+        for platform in ("linux64", "win64"):
+            entries.update(runtime_entries(platform))
     write_zip(dest, entries)
     state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
     if rebuilt is not None:
@@ -154,12 +166,15 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
 
 
 def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True,
-              rebuilt: list[str] | None = None, windows: bool = False) -> dict[str, Path]:
+              rebuilt: list[str] | None = None, windows: bool = False,
+              portable: bool = False) -> dict[str, Path]:
     """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
     if relative); rebuild only what changed.  With ``sync_sources`` also refresh the
     generated files in ssp/.  Returns {model name or 'ssp': path}; the names of the files
     built are appended to ``rebuilt`` (none: everything was up to date).  ``windows``: the
-    FMUs' binaries/win64 is the front end too (see :func:`build_fmu`).
+    FMUs' binaries/win64 is the front end too; ``portable``: both platforms carry their
+    CPython runtime (see :func:`build_fmu`).  A folder holds one kind of build: the FMUs
+    of a portable build are rebuilt by a plain one into the same folder, and back.
     """
     require_sources()
     out_dir = Path(out_dir)
@@ -167,13 +182,14 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
         out_dir = ROOT / out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(out_dir / LOCK_FILE):     # another process building into the same folder waits
-        return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt, windows)
+        return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt, windows, portable)
 
 
 def _build_all(out_dir: Path, force: bool, sync_sources: bool, rebuilt: list[str],
-               windows: bool) -> dict[str, Path]:
+               windows: bool, portable: bool) -> dict[str, Path]:
     state = _load_state(out_dir)
-    paths = {model: build_fmu(model, out_dir, force, _state=state, rebuilt=rebuilt, windows=windows)
+    paths = {model: build_fmu(model, out_dir, force, _state=state, rebuilt=rebuilt, windows=windows,
+                              portable=portable)
              for model in SLAVES}
     sources = ssp_sources()
     if sync_sources:
