@@ -58,13 +58,16 @@ def test_the_optimized_profile_is_feasible_and_not_slower_than_its_warm_start():
 
 
 def test_the_stopping_speed_is_where_the_safe_optimum_passes_0_3_m_when_it_brakes_before():
-    # at 40 kg the safe optimum brakes from about 0.27 m, so it passes 0.3 m on the curve
+    # at 40 kg the safe optimum brakes from about 0.27 m, so it passes 0.3 m on the curve;
+    # toppra's profile is the independent check
+    pytest.importorskip("toppra")
     v = to.stop_speed_at(40.0, LIFT_DISTANCE)
-    assert v == pytest.approx(to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400)[0], rel=2e-3)
-    assert to.stop_speed_at(130.0, LIFT_DISTANCE) > to.safe_motion_at(130.0, LIFT_DISTANCE, grid=400)[0]
+    sd_40, a_40 = to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400, method="toppra")
+    assert v == pytest.approx(sd_40, rel=2e-3)
+    assert to.stop_speed_at(130.0, LIFT_DISTANCE) > to.safe_motion_at(130.0, LIFT_DISTANCE, grid=400,
+                                                                      method="toppra")[0]
     # the stop's largest deceleration from the integration, as toppra's profile has it
-    assert to.safe_brake_max(40.0) == pytest.approx(to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400)[1],
-                                                    rel=1e-2)
+    assert to.safe_brake_max(40.0) == pytest.approx(a_40, rel=1e-2)
 
 
 @pytest.mark.long

@@ -19,7 +19,7 @@ import pytest
 
 from wallmo.arrays import inverse_dynamics
 from wallmo.params import DEFAULT
-from wallmo.scenarios import LIFT_Q0
+from wallmo.scenarios import LIFT_DISTANCE, LIFT_Q0
 from wallmo.system import time_optimal as to
 
 #: toppra grid for the tests.  Collocation on a uniform grid is first order in
@@ -153,6 +153,27 @@ def test_safe_bound_toppra_agrees_with_integration(payload):
     t_tp = to.safe_lift_time_optimal(payload, method="toppra")   # grid 2000: measured <= 6.4e-7 s apart
     assert abs(t_tp - t_in) <= 1e-5
     assert t_in >= to.lift_time_optimal(payload, method="integration") - 1e-12
+
+
+@pytest.mark.parametrize("payload", [40.0, 90.0, 130.0])
+def test_safe_motion_from_the_integration_agrees_with_toppra(payload):
+    """The study's speed at 0.3 m and largest braking deceleration of the safe optimum come from
+    the integration (no toppra needed); toppra's grid-2000 profile, where it is installed, gives
+    them within 1e-5 and 1e-4 (measured 0.3-2.7e-6 and 0.2-1.3e-5 at 40-130 kg)."""
+    pytest.importorskip("toppra")
+    sd_in, a_in = to.safe_motion_at(payload, LIFT_DISTANCE)
+    sd_tp, a_tp = to.safe_motion_at(payload, LIFT_DISTANCE, method="toppra")
+    assert sd_in == pytest.approx(sd_tp, rel=1e-5)
+    assert a_in == pytest.approx(a_tp, rel=1e-4)
+
+
+def test_safe_motion_at_40kg_passes_0_3m_on_its_stop():
+    """At 40 kg the safe optimum brakes before 0.3 m, so it passes there at the stopping speed;
+    at 130 kg it still accelerates there, below the stopping speed (integration only)."""
+    assert to.safe_motion_at(40.0, LIFT_DISTANCE)[0] == to.stop_speed_at(40.0, LIFT_DISTANCE)
+    assert to.safe_motion_at(130.0, LIFT_DISTANCE)[0] < to.stop_speed_at(130.0, LIFT_DISTANCE)
+    with pytest.raises(ValueError):
+        to.safe_motion_at(90.0, LIFT_DISTANCE, method="nope")
 
 
 def test_safe_bound_brakes_before_the_lift_height_at_40kg():

@@ -574,10 +574,15 @@ def output_folder_problem(out: str | os.PathLike, keep: bool = True) -> str | No
         return f"cannot write to the output folder {out}: {e.strerror or e}"
     finally:
         if not keep:
-            for folder in made:
-                with contextlib.suppress(OSError):      # not empty: someone else writes there now
-                    folder.rmdir()
+            remove_empty_folders(made)
     return None
+
+
+def remove_empty_folders(folders: Sequence[Path]) -> None:
+    """Remove each of ``folders`` (the deepest first) that is still empty."""
+    for folder in folders:
+        with contextlib.suppress(OSError):      # not empty: someone else writes there now
+            folder.rmdir()
 
 
 def publish_outputs(out: str | os.PathLike, write, stale: Sequence[str] = (),
@@ -589,15 +594,22 @@ def publish_outputs(out: str | os.PathLike, write, stale: Sequence[str] = (),
     every file in ``out`` that matches a glob pattern of ``stale`` (an earlier run's
     outputs) and that this run does not write; every file is renamed into ``out``
     (each rename is atomic: no file is ever seen half written) and the marker comes
-    last.  Returns the published paths.
+    last.  Returns the published paths.  If ``write`` fails, ``out`` is left as it was: the
+    staging folder goes, and so do the folders made for it.
     """
     out = Path(out)
+    made = [p for p in (out, *out.parents) if not p.exists()]     # the deepest first
     problem = output_folder_problem(out)
     if problem:
         raise RunError(problem)
     stage = Path(tempfile.mkdtemp(prefix=".wallmo-partial-", dir=out))
     try:
-        staged = [Path(p) for p in write(stage)]
+        try:
+            staged = [Path(p) for p in write(stage)]
+        except BaseException:
+            shutil.rmtree(stage, ignore_errors=True)
+            remove_empty_folders(made)
+            raise
         staged.sort(key=lambda p: p.name == marker)
         with contextlib.suppress(FileNotFoundError):
             (out / marker).unlink()

@@ -484,13 +484,39 @@ def safe_lift_time_optimal(payload: float, distance: float = LIFT_DISTANCE, q0=L
 
 
 def safe_motion_at(payload: float, at: float, q0=LIFT_Q0, grid: int = DEFAULT_GRID,
-                   p: RobotParams = DEFAULT) -> tuple[float, float]:
+                   p: RobotParams = DEFAULT, method: str = "integration") -> tuple[float, float]:
     """(path speed [m/s] where the safe optimal motion passes s = ``at`` [m], its largest
-    deceleration [m/s^2] on the way to rest at the guard's segment end); toppra's profile."""
-    s_end = guard_segment_end(q0, p)
-    _, s, sd, sdd = _toppra_solve(s_end, tuple(float(v) for v in q0), p.with_payload(payload), grid,
-                                  "viscous", 0.0, return_profile=True)
-    return float(np.interp(at, s, sd)), float(-np.min(sdd))
+    deceleration [m/s^2] on the way to rest at the guard's segment end).
+
+    ``method``: "integration" (the extremal curves, the study's; scipy only) or "toppra" (its
+    profile on ``grid`` intervals, the optional cross-check)."""
+    if method == "toppra":
+        s_end = guard_segment_end(q0, p)
+        _, s, sd, sdd = _toppra_solve(s_end, tuple(float(v) for v in q0), p.with_payload(payload), grid,
+                                      "viscous", 0.0, return_profile=True)
+        return float(np.interp(at, s, sd)), float(-np.min(sdd))
+    if method != "integration":
+        raise ValueError(f"method must be 'toppra' or 'integration', got {method!r}")
+    s_end, sol, solb, _, _ = _safe_curves(payload, q0, p)
+    if not 0.0 <= at <= s_end:
+        raise ValueError(f"at = {at} m is outside the guard's segment [0, {s_end:.6g}] m")
+    pp = p.with_payload(payload)
+    q0 = tuple(float(v) for v in q0)
+    t_fwd = float(sol.t[-1])
+
+    def forward_speed(s: float) -> float:
+        if s >= float(sol.y[0][-1]):
+            return math.inf            # beyond where the max-acceleration curve was integrated
+        return float(sol.sol(brentq(lambda t: sol.sol(t)[0] - s, 0.0, t_fwd, xtol=1e-15, rtol=1e-15))[1])
+
+    # the motion accelerates on the forward curve until it meets the stop (the backward
+    # curve), so its speed is the lower of the two; it brakes along the stop from there on
+    speed = min(forward_speed(at), stop_speed_at(payload, at, q0, p))
+    ts = np.linspace(0.0, float(solb.t[-1]), 400)
+    s_b, sd_b = solb.sol(ts)
+    braking = [(float(a), float(v)) for a, v in zip(s_b, sd_b) if 0.0 <= a and v <= forward_speed(float(a))]
+    decel = max(-_accel_bounds(a, v, q0, pp, "viscous")[0] for a, v in braking)
+    return float(speed), float(decel)
 
 
 def limiting_joints(payload: float, distance: float = LIFT_DISTANCE, q0=LIFT_Q0, n: int = 7,
