@@ -15,8 +15,8 @@ Each slave imports it with one plain line,
   already imported module's namespace (whose unzip folder may be gone by then): a
   plain import is served from sys.modules, so that is harmless.
 
-Besides the helpers (Var, declare, load_core, range_error, first_error, range_checks,
-checked_error, failure, step_error, log_error) this holds the FMI glue the slaves share: WallMoSlave
+Besides the helpers (Var, declare, load_core, range_error, first_error, range_checks, checked_error,
+failure, step_error, log_error, log_warning) this holds the FMI glue the slaves share: WallMoSlave
 (parameter check at exit_initialization_mode, input and step checks in
 do_step) and CoreStateSlave (FMU state get/set of a core object).
 """
@@ -192,6 +192,13 @@ def log_error(slave: Fmi2Slave, msg: str) -> None:
     stderr, for masters without a logger and for the unwrapped Windows binary."""
     slave.log(msg, status=Fmi2Status.error)
     print(f"{slave.modelName} '{slave.instance_name}': error: {msg}", file=sys.stderr, flush=True)
+
+
+def log_warning(slave: Fmi2Slave, msg: str) -> None:
+    """Log a warning (status fmi2Warning: the call goes on and returns as it would; the master's
+    logger gets it with logging on) and write it to stderr, where a user sees it without."""
+    slave.log(msg, status=Fmi2Status.warning)
+    print(f"{slave.modelName} '{slave.instance_name}': warning: {msg}", file=sys.stderr, flush=True)
 
 
 def _drop_repeated_path(entry: str) -> None:

@@ -8,7 +8,7 @@ are harmless.  Defaults give the install scenario.
 """
 from __future__ import annotations
 
-from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var  # bundled under a private name by build_fmus.py
+from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, log_warning, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "controller"
 
@@ -108,6 +108,8 @@ class WallMoController(CoreStateSlave):
                          (self.sat1, self.sat2, self.sat3))
         self._model.step(current_time, step_size, u)
         self._publish(self._model)
+        if self._model.warning:         # e.g. a law made for a fixed step meets a varying one
+            log_warning(self, self._model.warning)
 
 
 end_of_slave_file(locals(), globals(), "WallMoController")   # see wallmo_fmu_support.SlaveClass

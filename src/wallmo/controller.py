@@ -26,6 +26,9 @@ from .strategies import STRATEGIES, Inputs, Strategy
 
 #: Strategy names and their ids in the controller FMU, by id (the classes: wallmo.strategies.STRATEGIES).
 STRATEGY_IDS = {cls.name: i for i, cls in STRATEGIES.items()}
+#: Relative change of the communication step that counts as a varying step (a master's
+#: round-off in t_next - t does not).
+STEP_CHANGE = 1e-6
 
 __all__ = ["Controller", "Inputs", "STRATEGY_IDS",
            "strategy_name", "valid_plant_state"]
@@ -73,15 +76,17 @@ class Controller(Stateful):
 
     Outputs after :meth:`step`: ``qd_ref`` (3-tuple [rad/s, m/s, rad/s]),
     ``s``, ``s_dot``, ``x_ref``, ``y_ref``, ``theta_ref``, ``lead`` (0 the
-    joystick leads, 1-3 the joint that leads), ``mode``.
+    joystick leads, 1-3 the joint that leads), ``mode``; ``warning``: a message for the
+    user the step raised, once (the strategy's ``fixed_step_only`` when the step first varies),
+    else None.
     """
 
-    #: the step count, the primitive (mode, start pose, s, s_dot, lead), the last outputs, and
-    #: whatever the strategy keeps
+    #: the step count, the primitive (mode, start pose, s, s_dot, lead), the last outputs, the last
+    #: step and whether the step has varied, and whatever the strategy keeps
     STATE = (Field("steps", int), Field("started", bool), Field("mode", int), Field("xe0", float, 3),
              Field("s"), Field("s_dot"), Field("lead", int), Field("qd_ref", float, 3),
-             Field("x_ref"), Field("y_ref"), Field("theta_ref"), Field("predictor", Predictor),
-             Field("payload", PayloadEstimate), Field("strategy", Strategy))
+             Field("x_ref"), Field("y_ref"), Field("theta_ref"), Field("h_last"), Field("step_varied", bool),
+             Field("predictor", Predictor), Field("payload", PayloadEstimate), Field("strategy", Strategy))
 
     def __init__(self, strategy: int | str | Strategy = "nominal", s_max: Sequence[float] = OPERATOR_S_MAX,
                  kp: Sequence[float] | None = None, params: RobotParams = DEFAULT,
@@ -118,6 +123,9 @@ class Controller(Stateful):
         self.lead = 0
         self.qd_ref = (0.0, 0.0, 0.0)
         self.x_ref = self.y_ref = self.theta_ref = 0.0
+        self.h_last = 0.0
+        self.step_varied = False
+        self.warning: str | None = None
         self.predictor.reset()
         self.payload.reset()
         self.strategy.reset()
@@ -125,6 +133,7 @@ class Controller(Stateful):
     def step(self, t: float, h: float, u: Inputs) -> None:
         """One control period of length h [s] on the inputs ``u`` measured at time t [s]."""
         self.steps += 1
+        self._watch_step(t, h)
         if self.steps == 1 or not valid_plant_state(u.q, u.qd, self.p):
             # Before the first exchange, or a measurement no healthy plant gives: hold still.
             self.qd_ref = (0.0, 0.0, 0.0)
@@ -140,6 +149,18 @@ class Controller(Stateful):
         q, qd = self.predictor.predict(q, qd, sat, h)
         self._law(h, Inputs(mode, alpha, knob, q, qd, tau, sat, self.payload.interval))
         self.qd_ref = self.predictor.reference(self.qd_ref)
+
+    def _watch_step(self, t: float, h: float) -> None:
+        """Set ``warning`` at the first step (at t [s], of h [s]) whose length differs from the
+        one before, if the strategy holds only at a fixed step; clear it at every other step."""
+        self.warning = None
+        why = self.strategy.fixed_step_only
+        if (why and not self.step_varied and self.h_last > 0.0
+                and abs(h - self.h_last) > STEP_CHANGE * self.h_last):
+            self.step_varied = True
+            self.warning = (f"the {self.strategy.name} strategy is made for a fixed communication step, "
+                            f"and it changed from {self.h_last:g} s to {h:g} s at t = {t:g} s: {why}")
+        self.h_last = h
 
     def _law(self, h: float, u: Inputs) -> None:
         """The primitive, the strategy's path and the operational-space law on the joint state

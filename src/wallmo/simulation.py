@@ -11,7 +11,8 @@ This is the oracle the co-simulation results are checked against.
 """
 from __future__ import annotations
 
-from typing import Any
+from itertools import accumulate
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -48,13 +49,21 @@ def simulate(scenario: str | Scenario = "lift", strategy: str | int = "nominal",
     return simulate_scenario(sc, strategy)
 
 
-def simulate_scenario(sc: Scenario, strategy: str | int | Strategy = "nominal", **controller: Any
-                      ) -> np.ndarray:
+def simulate_scenario(sc: Scenario, strategy: str | int | Strategy = "nominal",
+                      steps: Sequence[float] | None = None, **controller: Any) -> np.ndarray:
     """Simulate a Scenario object (see :func:`simulate`); ``strategy`` as :func:`simulate` takes it
-    or a Strategy object; ``controller``: further keywords of
-    :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
-    h = sc.step
-    n = int(round(sc.stop_time / h))
+    or a Strategy object; ``steps``: the communication steps [s] one after the other, as a master
+    that varies its step takes them (None: ``sc.step`` to ``sc.stop_time``); ``controller``:
+    further keywords of :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
+    if steps is None:
+        h = sc.step
+        n = int(round(sc.stop_time / h))
+        hs = [h] * n
+        times = [k * h for k in range(n + 1)]
+    else:
+        hs = [float(v) for v in steps]
+        n = len(hs)
+        times = [0.0, *accumulate(hs)]
     plant = Plant(sc.q0, payload=sc.payload, h_int=sc.h_int, setpoint=sc.setpoint_mode)
     ctrl = Controller(strategy, s_max=sc.s_max, setpoint_mode=sc.setpoint_mode, **controller)
     out = np.zeros(n + 1, DTYPE)
@@ -63,13 +72,14 @@ def simulate_scenario(sc: Scenario, strategy: str | int | Strategy = "nominal", 
     joy = stick.start(0.0)
     zeros = (0.0, 0.0, 0.0)
     for k in range(n + 1):
-        t = k * h
+        t = times[k]
         rows.append(_row(t, plant, ctrl, joy))
         if len(rows) == _BLOCK:
             out[k + 1 - _BLOCK:k + 1] = np.array(rows, DTYPE)
             rows.clear()
         if k == n:
             break
+        h = hs[k]
         if k == 0:   # fmpy: every input is 0.0 before the first exchange
             u_ctrl = Inputs(0, 0.0, 0.0, zeros, zeros, zeros, (False,) * 3)
         else:

@@ -23,6 +23,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .scenarios import LIFT_Q0, Scenario, get
 
 #: Payloads of the study [kg]: the specified range's ends and the paper's.
@@ -59,6 +61,24 @@ STEP_CASES = {
     "unsaturated": dict(q0=(0.7884, 0.8022, 1.1243), payload=64.2, s_max=3.0, ramp=0.2, stop_time=0.6),
     "paper's Lift": dict(s_max=3.0),
 }
+
+#: The varying-step study: the `lift` scenario with communication steps drawn uniformly in
+#: VARYING_STEP_RANGE [s], one sequence per seed of VARYING_STEP_SEEDS.
+VARYING_STEP_RANGE = (0.25e-3, 2e-3)
+VARYING_STEP_SEEDS = (17, 1, 2, 3)
+
+
+def varying_steps(seed: int, stop_time: float, lo: float = VARYING_STEP_RANGE[0],
+                  hi: float = VARYING_STEP_RANGE[1]) -> np.ndarray:
+    """Communication steps [s] drawn uniformly in [lo, hi] (numpy's generator from ``seed``)
+    until their sum reaches stop_time - hi [s]: the run ends there."""
+    rng = np.random.default_rng(seed)
+    steps: list[float] = []
+    total = 0.0
+    while total < stop_time - hi:
+        steps.append(float(rng.uniform(lo, hi)))
+        total += steps[-1]
+    return np.array(steps)
 
 
 @dataclass(frozen=True)

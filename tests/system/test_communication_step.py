@@ -19,6 +19,7 @@ from fmpy.ssp.ssd import find_components, find_connectors, get_connections, read
 
 from wallmo import scenarios
 from wallmo.analysis import summary
+from wallmo.study_cases import varying_steps
 from wallmo.system.run import align_fmpy, parameter_values
 from wallmo.system.ssp import fmpy_parameter_set
 
@@ -118,17 +119,6 @@ def at_common_points(data: np.ndarray, h: float) -> np.ndarray:
     return data[k - 1::k]
 
 
-def random_steps(seed: int, stop_time: float, lo: float = 0.25e-3, hi: float = 2e-3) -> np.ndarray:
-    """Steps drawn uniformly in [lo, hi] [s] until stop_time - hi; the run ends there."""
-    rng = np.random.default_rng(seed)
-    steps: list[float] = []
-    total = 0.0
-    while total < stop_time - hi:
-        steps.append(float(rng.uniform(lo, hi)))
-        total += steps[-1]
-    return np.array(steps)
-
-
 def distance(values: np.ndarray, times: np.ndarray, ref: np.ndarray, f: str) -> float:
     """max |values - ref[f]| at ``times``, ref (a fine fixed-step result) interpolated linearly."""
     return float(np.abs(values - np.interp(times, ref["time"], ref[f])).max())
@@ -210,7 +200,7 @@ def test_install_at_random_steps_is_within_the_fixed_step_runs(built, install_ru
     than the 1 ms run does and nearer than the 2 ms run, as a fixed step of 1.18-1.21 ms would
     (seed 17; 1.15-1.2 ms before the exchange-delay compensation, over 5 seeds 1.08-1.25 ms); from
     the 1 ms run it is 15 um on y, 35 urad on q1."""
-    steps = random_steps(17, 5.802)
+    steps = varying_steps(17, 5.802)
     run = simulate_ssp_steps(built["ssp"], steps)
     times = np.cumsum(steps)
     fine, one, two = (install_runs[h] for h in (0.25e-3, 1e-3, 2e-3))
@@ -241,7 +231,7 @@ def test_saturating_primitives_at_random_steps_are_near_the_2ms_run_nominal(buil
     values = parameter_values(scenario, "nominal")
     fine = fixed_step_run(built["ssp"], 0.25e-3, 0.25, values)
     two = fixed_step_run(built["ssp"], 2e-3, 0.25, values)
-    run = random_step_result(built["ssp"], random_steps(17, 0.25), values)
+    run = random_step_result(built["ssp"], varying_steps(17, 0.25), values)
     for f in COMPARED:
         d = distance(run[f], run["time"], fine, f)
         e_two = distance(two[f], two["time"], fine, f)
@@ -250,19 +240,35 @@ def test_saturating_primitives_at_random_steps_are_near_the_2ms_run_nominal(buil
 
 
 @pytest.mark.parametrize("strategy", ["nominal", "paper", "robust"])
-def test_lift_at_random_steps_runs_with_every_strategy(built, strategy):
+def test_lift_at_random_steps_runs_with_every_strategy(built, strategy, capfd):
     """No error at any step sequence.  What the varying step does to each strategy (measured,
-    seed 17; fixed 0.25 / 1 / 2 ms in brackets): nominal 33.9 mm path error (32.2 / 33.0 /
-    34.0); robust 0.43 mm (0.047 / 0.011 / 0.009), its per-step rate limits meeting steps of
-    other lengths; the paper's law stays on the path (2.52 mm; 2.00 / 1.59 / 3.22) but its
-    leader chatters between the joints (34 switches; 2 / 2 / 2) and the panel goes down instead
-    of up (the law slaves the path to the leader's measurement, which varying steps destabilise)."""
+    seed 17; fixed 0.25 / 1 / 2 ms in brackets; docs/results.md, "Varying communication step"):
+    nominal 33.9 mm path error (32.2 / 33.0 / 34.0); robust 0.048 mm (0.062 / 0.018 / 0.029), its
+    per-step rate limits meeting steps of other lengths; the paper's law stays near the path
+    (2.52 mm; 2.00 / 1.59 / 3.22) but its leader chatters between the joints (34 switches; 2 / 2
+    / 2) and the panel goes down 94 mm instead of up 333 mm, so its controller FMU warns, once, at
+    the first step that changes; the others do not."""
     values = parameter_values("lift", strategy)
-    run = random_step_result(built["ssp"], random_steps(17, 0.25), values)
+    capfd.readouterr()
+    run = random_step_result(built["ssp"], varying_steps(17, 0.25), values)
+    warnings = [line for line in capfd.readouterr().err.splitlines() if ": warning: " in line]
     s = summary(run, scenarios.get("lift").targets)
     rise = float(run["y"][-1] - run["y"][0])
     print(f"lift {strategy}, random steps: path error {s['max_path_error_mm']:.3g} mm, "
           f"{s['leader_switches']} leader switches, the tool rises {rise * 1e3:.0f} mm")
     assert s["nan_values"] == 0 and np.isfinite(s["max_path_error_mm"])
-    if strategy != "paper":
+    if strategy == "paper":
+        assert len(warnings) == 1, warnings
+        assert warnings[0].startswith("WallMoController 'controller': warning: the paper strategy is made "
+                                      "for a fixed communication step, and it changed from 0.00172888 s "
+                                      "to 0.000531703 s at t = 0.00172888 s: ")
+    else:
+        assert warnings == []
         assert rise > 0.2
+
+
+def test_the_paper_law_at_a_fixed_step_does_not_warn(built, capfd):
+    """fmpy's own master at 1 ms: the paper's controller FMU writes no warning."""
+    capfd.readouterr()
+    fixed_step_run(built["ssp"], 1e-3, 0.05, parameter_values("lift", "paper"))
+    assert ": warning: " not in capfd.readouterr().err

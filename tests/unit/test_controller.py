@@ -9,7 +9,7 @@ from wallmo.controller import STRATEGY_IDS, Controller, Inputs, strategy_name
 from wallmo.kinematics import forward, solve_jacobian
 from wallmo.plant import Plant
 from wallmo.scenarios import LIFT_Q0
-from wallmo.simulation import simulate
+from wallmo.simulation import simulate, simulate_scenario
 
 ZERO = (0.0, 0.0, 0.0)
 NOSAT = (False, False, False)
@@ -91,14 +91,14 @@ def _closed_loop(ctrl, plant, sc, k0, n):
 @pytest.mark.parametrize("strategy", sorted(STRATEGY_IDS))
 def test_state_round_trip_resumes_bit_identically(strategy):
     """The saturating Lift: state taken after 0.1 s and restored into fresh objects resumes exactly.
-    The controller's state is its 15 numbers, the predictor's 25 (wallmo.prediction), the payload
-    estimate's 9 (wallmo.payload), then the strategy's (robust: the planner's 37, its top speed, the
+    The controller's state is its 17 numbers (the last two: its last step and whether the step has
+    varied), the predictor's 25 (wallmo.prediction), the payload estimate's 9 (wallmo.payload), then the strategy's (robust: the planner's 37, its top speed, the
     3 drives' unexplained efforts, their 3 guard shares and whether those are held)."""
     sc = scenarios.get("lift")
     ctrl, plant = Controller(strategy, s_max=sc.s_max), Plant(sc.q0, payload=sc.payload)
     _closed_loop(ctrl, plant, sc, 0, 100)
     state, plant_state = ctrl.get_state(), plant.get_state()
-    assert len(state) == (15 + 25 + 9 + 38 + 7 if strategy == "robust" else 15 + 25 + 9)
+    assert len(state) == (17 + 25 + 9 + 38 + 7 if strategy == "robust" else 17 + 25 + 9)
     ahead = _closed_loop(ctrl, plant, sc, 100, 50)
     ctrl2, plant2 = Controller(strategy, s_max=sc.s_max), Plant(sc.q0, payload=sc.payload)
     ctrl2.set_state(state)
@@ -172,3 +172,45 @@ def test_saturating_lift_paper_strategy_numbers():
           f"t(y0+0.3 m) {t_reach:.4f} s = {t_reach / 0.2318:.3f} x 0.2318 s, {switches} leader switches")
     assert ex < nom[0] / 10
     assert 0.2318 <= t_reach < 1.05 * 0.2318
+
+
+@pytest.mark.parametrize("strategy", sorted(STRATEGY_IDS))
+def test_only_the_paper_law_warns_once_when_the_step_varies(strategy):
+    """The paper's law is made for a fixed communication step (docs/results.md, "Varying
+    communication step"): its controller warns at the first step whose length differs from the
+    one before, and only then; a master's round-off in the step is no change; the others never
+    warn.  The warning changes nothing the controller computes."""
+    ctrl = Controller(strategy, s_max=(1, 1, 1))
+    warnings = []
+    for h in [1e-3] * 5 + [1e-3 * (1 + 1e-12)] * 2 + [0.5e-3, 2e-3, 1e-3]:
+        ctrl.step(0.0, h, Inputs(3, 1.0, 1.0, LIFT_Q0, ZERO, ZERO, (True, False, False)))
+        warnings.append(ctrl.warning)
+    if strategy == "paper":
+        assert [i for i, w in enumerate(warnings) if w] == [7]
+        assert warnings[7] == ("the paper strategy is made for a fixed communication step, and it changed "
+                               "from 0.001 s to 0.0005 s at t = 0 s: under a varying step its lead chatters "
+                               "between the joints and the panel can go the wrong way (docs/results.md, "
+                               "\"Varying communication step\")")
+    else:
+        assert warnings == [None] * len(warnings)
+    # a controller restored from the state after the warning does not warn again
+    again = Controller(strategy, s_max=(1, 1, 1))
+    again.set_state(ctrl.get_state())
+    again.step(0.0, 0.25e-3, Inputs(3, 1.0, 1.0, LIFT_Q0, ZERO, ZERO, NOSAT))
+    assert again.warning is None
+
+
+def test_watching_the_step_changes_no_result():
+    """A varying step gives the same rows whether or not the controller watches the step (the
+    watch only reads h), so the paper's law under a varying step is the law as it was."""
+    sc = scenarios.get("lift")
+    steps = [1e-3, 0.5e-3, 1.5e-3] * 20
+    watched = simulate_scenario(sc, "paper", steps=steps)
+    original = Controller._watch_step
+    try:
+        Controller._watch_step = lambda self, t, h: None
+        unwatched = simulate_scenario(sc, "paper", steps=steps)
+    finally:
+        Controller._watch_step = original
+    for f in watched.dtype.names:
+        assert np.array_equal(watched[f], unwatched[f]), f

@@ -59,6 +59,9 @@ class Strategy(Stateful):
     #: Whether a mode change waits until the path speed is 0 (the path is braked first with the
     #: stick at rest), so that a primitive never ends while the panel still moves along it.
     rests_before_mode_change: ClassVar[bool] = False
+    #: Why the law holds only at a fixed communication step, or None if it holds at any: the
+    #: controller warns (:attr:`wallmo.controller.Controller.warning`) when the step first varies.
+    fixed_step_only: ClassVar[str | None] = None
 
     def __init__(self, params: RobotParams, delay: int = JACOBI_DELAY):
         self.p = params

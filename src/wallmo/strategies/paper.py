@@ -17,6 +17,12 @@ class Paper(Nominal):
     """Eqs. 6-10: the nominal path, re-derived from the leading saturated joint while one leads."""
 
     name = "paper"
+    # Measured (docs/results.md, "Varying communication step"): the drives spread a reference's
+    # change over the next step, so a short step after a long one saturates joints that follow
+    # the path; eq. 6 hands them the lead, each new leader is commanded the stick's speed, and
+    # the lead chatters until the path runs backwards.
+    fixed_step_only = ("under a varying step its lead chatters between the joints and the panel "
+                       "can go the wrong way (docs/results.md, \"Varying communication step\")")
 
     def propose(self, prim: Primitive, xe0: Pose, s: float, s_dot_stick: float, h: float,
                 u: Inputs) -> tuple[int, float, float]:

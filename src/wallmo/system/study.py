@@ -31,7 +31,7 @@ from ..prediction import JACOBI_DELAY
 from ..primitives import LIFT
 from ..scenarios import LIFT_Q0
 from ..study_cases import (BOUND_PAYLOADS, BOUND_SPEED, LIFT_WINDOW, PAYLOADS, SPEEDS, STEP_CASES, STEPS,
-                          StudyCase, cases)
+                          VARYING_STEP_RANGE, VARYING_STEP_SEEDS, StudyCase, cases, varying_steps)
 from .run import publish_outputs, run_fmpy
 from .text import table_cell
 
@@ -273,6 +273,55 @@ def step_table(strategies=STRATEGY_NAMES) -> list[dict[str, Any]]:
     return rows
 
 
+def varying_step_table(strategies=STRATEGY_NAMES) -> list[dict[str, Any]]:
+    """The `lift` scenario per strategy at fixed steps (the ends of VARYING_STEP_RANGE and 1 ms)
+    and at steps drawn in VARYING_STEP_RANGE, one run per seed of VARYING_STEP_SEEDS; the core
+    simulation with the SSD's 1 ms internal step (it gives the SSP run's numbers)."""
+    lo, hi = VARYING_STEP_RANGE
+    rows = []
+    for strategy in strategies:
+        runs = [(f"fixed {h * 1e3:g} ms", scenarios.get("lift", step=h, h_int=scenarios.STEP), None)
+                for h in (lo, scenarios.STEP, hi)]
+        sc = scenarios.get("lift")
+        runs += [(f"varying, seed {seed}", sc, varying_steps(seed, sc.stop_time)) for seed in VARYING_STEP_SEEDS]
+        for label, sc_run, steps in runs:
+            data = simulation.simulate_scenario(sc_run, strategy, steps=steps)
+            s = analysis.summary(data)
+            rows.append({"strategy": strategy, "steps": label, "path_error_mm": s["max_path_error_mm"],
+                         "switches": s["leader_switches"], "rise_mm": float(data["y"][-1] - data["y"][0]) * 1e3,
+                         "at_limit_rows": [int(np.count_nonzero(data[f"sat{i}"])) for i in (1, 2, 3)]})
+    return rows
+
+
+def _varying_step_section(rows: list[dict[str, Any]]) -> list[str]:
+    """docs/results.md's table of the `lift` scenario at a varying communication step."""
+    lo, hi = VARYING_STEP_RANGE
+    sc = scenarios.get("lift")
+    return [
+        "## Varying communication step",
+        "",
+        f"The `lift` scenario ({sc.stop_time:g} s, the stick ramped to {sc.s_max[2]:g} m/s) at fixed steps and at "
+        f"steps drawn uniformly in [{lo * 1e3:g}, {hi * 1e3:g}] ms, as a master that varies its step takes "
+        "them (the FMUs take any step; `wallmo`'s own masters keep it fixed). `rise` is how far the panel "
+        "goes up; `rows at limit` counts the samples at which each drive is at its effort limit. The "
+        "drives spread a reference's change over the step that follows, whatever its length, so a short "
+        "step after a long one kicks the drives of joints that only follow the path into their limits. "
+        "The paper's eq. 6 then hands the lead to them, each new leader is commanded the stick's speed, "
+        "and the lead chatters until the path runs backwards: the panel goes down. Nominal and robust "
+        "do not take their path from a saturated joint and go up. The paper's law is kept as the paper "
+        "gives it (docs/mechanisms.md, \"A varying step\", has what was tried on its sampling); the "
+        "controller warns once, at the first step whose length differs from the one before, when it "
+        "runs the paper's law (the FMU logs it with status fmi2Warning and writes it to stderr), and "
+        "the numbers are as before the warning.",
+        "",
+        _table(["strategy", "steps", "path error [mm]", "leader switches", "rise [mm]",
+                "rows at limit (joints 1, 2, 3)"],
+               [[r["strategy"], r["steps"], r["path_error_mm"], r["switches"], r["rise_mm"],
+                 ", ".join(str(n) for n in r["at_limit_rows"])] for r in rows]),
+        "",
+    ]
+
+
 def _step_section(steps: list[dict[str, Any]]) -> list[str]:
     """docs/results.md's table of the path error against the communication step."""
     q0 = STEP_CASES["unsaturated"]["q0"]
@@ -330,7 +379,8 @@ def report(rows, results, bounds, grid, install, effort, figures, elapsed: float
            operator_rows: list[dict[str, Any]] | None = None,
            operator_figures: list[Path] | None = None,
            steps: list[dict[str, Any]] | None = None,
-           modes: list[dict[str, Any]] | None = None) -> str:
+           modes: list[dict[str, Any]] | None = None,
+           varying: list[dict[str, Any]] | None = None) -> str:
     """The text of docs/results.md: one function per section."""
     out = _report_intro(elapsed)
     out += _report_summary(rows, grid, bound_rows, modes)
@@ -345,7 +395,7 @@ def report(rows, results, bounds, grid, install, effort, figures, elapsed: float
     out += _report_install(install)
     if operator_rows:
         out += _report_operator(operator_rows, operator_figures or [])
-    out += _report_figures(figures, steps)
+    out += _report_figures(figures, steps, varying)
     return "\n".join(out)
 
 
@@ -664,9 +714,9 @@ def _report_operator(rows: list[dict[str, Any]], figures: list[Path]) -> list[st
     ]
 
 
-def _report_figures(figures, steps=None) -> list[str]:
-    """The figures, the path error against the communication step, and the pointer to the
-    mechanisms."""
+def _report_figures(figures, steps=None, varying=None) -> list[str]:
+    """The figures, the path error against the communication step, the varying step, and the
+    pointer to the mechanisms."""
     out = [
         "## Figures",
         "",
@@ -678,6 +728,8 @@ def _report_figures(figures, steps=None) -> list[str]:
     out += [f"![{f.stem}](results/{f.name})" for f in figures]
     if steps:
         out += [""] + _step_section(steps)
+    if varying:
+        out += [""] + _varying_step_section(varying)
     out += ["", "## Why: the mechanisms", "", MECHANISMS_POINTER, ""]
     return out
 
@@ -702,6 +754,7 @@ def run_all(ssp, out_dir, progress: Callable[[str], None] | None = None) -> list
     if progress:
         progress("communication steps (core simulation)")
     steps = step_table()
+    varying = varying_step_table()
     scenario_lift = lift_scenario(ssp)
     bound_rows = lift_bound_rows(ssp, rows)
     if progress:
@@ -723,7 +776,8 @@ def run_all(ssp, out_dir, progress: Callable[[str], None] | None = None) -> list
         operator_figures = write_operator_plots(operator_results, fig_dir)
         md = folder / STUDY_MARKER
         md.write_text(report(rows, results, bounds, grid, install, effort, figures, time.time() - t0,
-                             scenario_lift, bound_rows, operator_rows, operator_figures, steps, modes))
+                             scenario_lift, bound_rows, operator_rows, operator_figures, steps, modes,
+                             varying))
         return [md, csv_path, *figures, *operator_figures]
 
     return publish_outputs(Path(out_dir), write, marker=STUDY_MARKER)
