@@ -1,10 +1,14 @@
 """The plant's communication step: any h > 0, h_int only bounds the RK4 substep."""
 import math
 
+import numpy as np
 import pytest
 
+from wallmo import scenarios
 from wallmo.plant import MAX_SUBSTEPS, Plant, substeps
 from wallmo.scenarios import LIFT_Q0
+from wallmo.simulation import simulate_scenario
+from wallmo.study_cases import varying_steps
 
 
 @pytest.mark.parametrize("h, h_int, n", [
@@ -69,3 +73,19 @@ def test_rows_with_a_reference_are_counted_by_row_so_that_steps_may_vary():
         r = np.zeros(len(times), DTYPE)
         r["time"] = times
         assert valid_rows(r).tolist() == [k >= first for k in range(len(times))]
+
+
+def test_the_core_simulation_takes_a_step_sequence():
+    """simulate_scenario(steps=...): equal steps give the fixed-step run (the joints bit for bit,
+    the times up to the round-off of their sum); a varying sequence ends at the steps' sum, with
+    a row per step."""
+    sc = scenarios.get("lift")
+    fixed = simulate_scenario(sc, "paper")
+    listed = simulate_scenario(sc, "paper", steps=[sc.step] * round(sc.stop_time / sc.step))
+    for f in ("q1", "q2", "q3", "qd1", "qd2", "qd3", "s", "lead"):
+        assert np.array_equal(fixed[f], listed[f]), f
+    assert np.abs(fixed["time"] - listed["time"]).max() < 1e-15
+    steps = varying_steps(17, sc.stop_time)
+    varied = simulate_scenario(sc, "nominal", steps=steps)
+    assert len(varied) == len(steps) + 1 and varied["time"][-1] == pytest.approx(steps.sum(), abs=1e-15)
+    assert np.all((np.diff(varied["time"]) >= 0.25e-3 - 1e-15) & (np.diff(varied["time"]) <= 2e-3 + 1e-15))
