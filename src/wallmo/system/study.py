@@ -302,14 +302,15 @@ def _varying_step_section(rows: list[dict[str, Any]]) -> list[str]:
         "",
         f"The `lift` scenario ({sc.stop_time:g} s, the stick ramped to {sc.s_max[2]:g} m/s) at fixed steps and at "
         f"steps drawn uniformly in [{lo * 1e3:g}, {hi * 1e3:g}] ms, as a master that varies its step takes "
-        "them (the FMUs take any step; `wallmo`'s own masters keep it fixed). `rise` is how far the panel "
+        "them (the FMUs take any step; `wallmo`'s own masters keep it fixed); the core simulation, which gives "
+        "the SSP run's numbers (seed 17: `tests/system/test_communication_step.py`). `rise` is how far the panel "
         "goes up; `rows at limit` counts the samples at which each drive is at its effort limit. The "
         "drives spread a reference's change over the step that follows, whatever its length, so a short "
         "step after a long one kicks the drives of joints that only follow the path into their limits. "
         "The paper's eq. 6 then hands the lead to them, each new leader is commanded the stick's speed, "
         "and the lead chatters until the path runs backwards: the panel goes down. Nominal and robust "
         "do not take their path from a saturated joint and go up. The paper's law is kept as the paper "
-        "gives it (docs/mechanisms.md, \"A varying step\", has what was tried on its sampling); the "
+        "gives it (docs/mechanisms.md, \"paper: a varying step\", has what was tried on its sampling); the "
         "controller warns once, at the first step whose length differs from the one before, when it "
         "runs the paper's law (the FMU logs it with status fmi2Warning and writes it to stderr), and "
         "the numbers are as before the warning.",
@@ -318,7 +319,6 @@ def _varying_step_section(rows: list[dict[str, Any]]) -> list[str]:
                 "rows at limit (joints 1, 2, 3)"],
                [[r["strategy"], r["steps"], r["path_error_mm"], r["switches"], r["rise_mm"],
                  ", ".join(str(n) for n in r["at_limit_rows"])] for r in rows]),
-        "",
     ]
 
 
