@@ -158,32 +158,45 @@ def compare(scenario: str, strategies: Sequence[str] | None = None, master: str 
 
 
 def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
-              scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal",
-              **params: Any) -> list[str]:
+              scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", *,
+              strict: bool = False, **params: Any) -> list[str]:
     """Why ``fmu`` cannot take ``component``'s ("plant", "controller", "joystick") place in the
     SSP: one line per mismatch (a connector the SSD wires that is missing or differs in
     causality, type or unit; a parameter the run of ``scenario`` with ``params`` sets that is
-    missing, of another type or out of the candidate's range).  Empty if it fits.  RunError
-    (one line) for an unknown component, scenario or parameter, or a file that is not an FMU
-    or not a readable SSP."""
+    missing, of another type or out of the candidate's range; what fmpy's validation rejects).
+    Empty if it fits.  A connector whose unit the FMU does not declare (pythonfmu cannot) is a
+    UserWarning "unit not declared", or with ``strict`` a mismatch.  RunError (one line) for an
+    unknown component, scenario or parameter, or a file that is not an FMU or not a readable SSP."""
+    import warnings
+
+    fit = interface_fit(component, fmu, ssp, scenario, strategy, strict, **params)
+    for line in fit.warnings:
+        warnings.warn(line, UserWarning, stacklevel=2)
+    return fit.problems
+
+
+def interface_fit(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
+                  scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal",
+                  strict: bool = False, **params: Any):
+    """:func:`check_fmu`'s findings as a :class:`wallmo.system.substitute.Fit` (problems, warnings),
+    for the parameter values a run of ``scenario`` with ``params`` would use."""
     import zipfile
 
     from .system import substitute
-    from .system.run import checked_substitutes, parameter_values, unreadable_ssp
+    from .system.run import checked_substitutes, scenario_and_values, unreadable_ssp
 
     ssp = Path(ssp) if ssp is not None else default_ssp()
     if not ssp.is_file():
         raise RunError(f"{ssp}: no such SSP file")
     fmus = checked_substitutes({component: fmu})
+    _, values = scenario_and_values(scenario, strategy, dict(params))
+    values = substitute.without_our_choices(values, fmus)
     try:
-        values = substitute.without_our_choices(
-            parameter_values(scenario, strategy, **{k: v for k, v in params.items() if k != "profile"}), fmus)
-    except ValueError as e:
-        raise RunError(str(e)) from None
-    try:
-        return substitute.check_candidates(ssp, fmus, values)
+        fit = substitute.interface_report(ssp, component, fmus[component], values, strict)
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise RunError(unreadable_ssp(ssp, e)) from None
+    fit.problems.extend(substitute.validation_problems(fmus[component]))
+    return fit
 
 
 # -- what a test asserts on ------------------------------------------------------------

@@ -5,7 +5,8 @@
     wallmo compare SCENARIO [same options as run, but --strategy]
     wallmo sweep [--scenario ...] [--strategy ...] [--payload KG ...] [--step H ...] [--sample N]
     wallmo study [--out DIR]
-    wallmo check FILE.ssp [--fmu COMPONENT=FILE ...]
+    wallmo check FILE.ssp [--fmu COMPONENT=FILE ...] [--scenario S] [--set NAME=VALUE ...] [--strict]
+    wallmo fmu add-units FILE.fmu --as COMPONENT [-o OUT.fmu | --in-place]
     wallmo accept [--fmu COMPONENT=FILE ...] [--strategy S] [--quick] [-k EXPR] [--junitxml FILE] [--out DIR]
     wallmo build [--force]
     wallmo scenarios
@@ -320,14 +321,19 @@ def cmd_check(args: argparse.Namespace) -> int:
     print(f"{path}: {len(problems)} problem(s)")
     fmus = _fmus(args)
     if fmus:
-        from .api import check_fmu
+        from .api import interface_fit
 
+        params = _scenario_params(args)
         for comp, fmu in fmus.items():
-            misfits = check_fmu(comp, fmu, ssp=path)
-            for p in misfits:
+            fit = interface_fit(comp, fmu, path, args.scenario, args.strategy, args.strict, **params)
+            for p in fit.problems:
                 print(p)
-            print(f"{fmu}: {len(misfits)} problem(s) as the {comp}")
-            problems += misfits
+            for w in fit.warnings:
+                print(f"warning: {w}")
+            warned = (f", {len(fit.warnings)} warning(s) (`wallmo fmu add-units {fmu} --as {comp}` adds "
+                      "the SSD's units; --strict makes them problems)" if fit.warnings else "")
+            print(f"{fmu}: {len(fit.problems)} problem(s) as the {comp} in scenario {args.scenario}{warned}")
+            problems += fit.problems
     return 1 if problems else 0
 
 
@@ -543,6 +549,15 @@ def parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="check an SSP before running it, and FMUs to substitute in it")
     chk.add_argument("ssp_file")
     fmu_option(chk)
+    chk.add_argument("--scenario", default=scenarios.DEFAULT_SCENARIO, choices=list(scenarios.BUILDERS),
+                     help="check the candidates against the parameter values `wallmo run SCENARIO` "
+                     f"sets (default: {scenarios.DEFAULT_SCENARIO})")
+    chk.add_argument("--strategy", default="nominal", choices=list(STRATEGY_IDS),
+                     help="our controller's strategy the run would set (default: nominal)")
+    chk.add_argument("--set", action="append", metavar="NAME=VALUE",
+                     help="a scenario parameter as `wallmo run --set` takes it")
+    chk.add_argument("--strict", action="store_true",
+                     help="a connector whose unit the candidate does not declare is a problem, not a warning")
     chk.set_defaults(func=cmd_check)
 
     acc = sub.add_parser("accept", help="the acceptance suite: fixed scenarios and pass/fail criteria, "

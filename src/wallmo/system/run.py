@@ -19,6 +19,7 @@ import hashlib
 import io
 import math
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -175,15 +176,7 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         params["step"] = step
     if stop_time is not None:
         params["stop_time"] = stop_time
-    scenario_params = {k: v for k, v in params.items() if k != "profile"}
-    try:
-        sc = scenarios.get(scenario, **scenario_params)
-        values = parameter_values(scenario, strategy, **scenario_params)
-        if params.get("profile") is not None:
-            sc = sc.with_changes(profile=Profile.from_csv(params["profile"]), operator=None)
-            values["joystick.scenario"] = 0         # the profile embedded in the joystick FMU
-    except ValueError as e:
-        raise RunError(str(e)) from None
+    sc, values = scenario_and_values(scenario, strategy, params)
     if "stop_time" in params:
         n = _whole_steps(sc.stop_time, sc.step)
     elif params.get("profile") is not None:        # play the whole profile
@@ -206,6 +199,23 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         except substitute.SubstitutionError as e:
             raise RunError(str(e)) from None
     return ssp, sc, values, n
+
+
+def scenario_and_values(scenario: str, strategy: str | int, params: dict[str, Any]
+                        ) -> tuple[scenarios.Scenario, dict[str, Any]]:
+    """(Scenario, typed 'component.variable' values) of a run of ``scenario`` with ``params``
+    (which may hold ``profile``, a joystick CSV); RunError for a value the scenario refuses.
+    ``wallmo check`` checks a candidate against these same values."""
+    scenario_params = {k: v for k, v in params.items() if k != "profile"}
+    try:
+        sc = scenarios.get(scenario, **scenario_params)
+        values = parameter_values(scenario, strategy, **scenario_params)
+        if params.get("profile") is not None:
+            sc = sc.with_changes(profile=Profile.from_csv(params["profile"]), operator=None)
+            values["joystick.scenario"] = 0         # the profile embedded in the joystick FMU
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    return sc, values
 
 
 def _whole_steps(stop_time: float, step: float) -> int:
@@ -242,13 +252,80 @@ def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: s
                data, summary(data, sc.targets), messages, used, ssp.name, file_sha256(ssp))
 
 
-def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "") -> tuple[str, str]:
+#: FMI 2.0 statuses from fmi2Error on: a message logged with one of these says why a call failed.
+_LOGGED_ERROR = 3
+#: How pythonfmu 0.7.0 logs a Python exception of a slave (with fmi2Fatal): the FMI call, then
+#: the exception (its repr, or a traceback whose last line is the exception).
+_PYTHONFMU_EXCEPTION = re.compile(r"Fatal py exception encountered: \[(\w+)\][^\n]*\n(.*)", re.S)
+
+
+def logged_error(log: Sequence[tuple[str, int, str]], component: str = "") -> str:
+    """The last error (or fatal) message in ``log`` ((instance, FMI status, text) as
+    :func:`fmu_logger` records them), ``component``'s if it logged one, as one line; a Python
+    exception that pythonfmu logged is shown as the exception and the FMI call it ended; "" if
+    none."""
+    errors = [(who, text) for who, status, text in log if status >= _LOGGED_ERROR]
+    own = [text for who, text in errors if who == component] or [text for _, text in errors]
+    if not own:
+        return ""
+    m = _PYTHONFMU_EXCEPTION.match(own[-1].strip())
+    if m:
+        lines = [x for x in m.group(2).strip().splitlines() if x.strip()]
+        return one_line(f"{lines[-1] if lines else 'a Python exception'} (raised in {m.group(1)})")
+    return one_line(own[-1])
+
+
+@contextlib.contextmanager
+def fmu_logger(log: list[tuple[str, int, str]], instances: set[str]):
+    """Within this, the FMUs fmpy's SSP master instantiates as one of ``instances`` log with
+    logging on, through a logger callback that appends (instance, FMI status, message) to
+    ``log``.  fmpy instantiates with logging off, and a pythonfmu slave then keeps a Python
+    exception's text to itself: only "fmi2DoStep failed with status 4" would reach the user."""
+    import fmpy.ssp.simulation as fmpy_ssp
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    def logger(component, instance, status, category, message):
+        log.append((instance.decode("utf-8", "replace"), int(status), message.decode("utf-8", "replace")))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    try:        # fmpy's native proxy formats a message's printf arguments, as its default logger does
+        from ctypes import byref
+
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(callbacks))
+    except Exception:           # no proxy for this platform: the messages come unformatted
+        pass
+
+    class FMU2LoggedSlave(FMU2Slave):      # fmpy finds the FMI functions by the "FMU2" prefix
+        def instantiate(self, visible=False, callbacks_=None, loggingOn=False):
+            if self.instanceName in instances:
+                return super().instantiate(visible, callbacks, True)
+            return super().instantiate(visible, callbacks_, loggingOn)
+
+    original = fmpy_ssp.FMU2Slave
+    fmpy_ssp.FMU2Slave = FMU2LoggedSlave
+    try:
+        yield log
+    finally:
+        fmpy_ssp.FMU2Slave = original
+
+
+def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "",
+              log: Sequence[tuple[str, int, str]] = ()) -> tuple[str, str]:
     """(one line for the user, the FMI plumbing) of a failed FMI call: the line says what the
     FMU said (the last error a slave wrote to stderr, which names the model and instance, else
-    the last error fmpy's logger printed) and names ``component``; the plumbing is the failed
-    call and its status (fmpy's exception), the line itself only when the FMU said nothing."""
-    lines = stderr.strip().splitlines() or [line.partition("] ")[2] for line in stdout.strip().splitlines()
-                                            if line.startswith(("[ERROR] ", "[FATAL] "))]
+    the last error it logged through :func:`fmu_logger`'s ``log``, else the last error fmpy's
+    logger printed) and names ``component``; the plumbing is the failed call and its status
+    (fmpy's exception), the line itself only when the FMU said nothing."""
+    said_in_log = logged_error(log, component)
+    lines = (stderr.strip().splitlines() or ([said_in_log] if said_in_log else [])
+             or [line.partition("] ")[2] for line in stdout.strip().splitlines()
+                 if line.startswith(("[ERROR] ", "[FATAL] "))])
     call = one_line(e).rstrip(".")          # fmpy's text ends in a full stop: the line goes on
     said = one_line(lines[-1]) if lines else call
     if component and f"'{component}'" not in said:
@@ -483,16 +560,18 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
         run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus, setup)
         logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
+        log: list[tuple[str, int, str]] = []    # the candidates' messages, by our logger
         reuse = unpacked_once() if setup == "worker" and not fmus else contextlib.nullcontext()
         try:
             with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), reuse, \
-                    interrupts.deferred(), fmpy_steps(progress, n, "plant", rows) as stepping:
+                    fmu_logger(log, set(fmus)), interrupts.deferred(), \
+                    fmpy_steps(progress, n, "plant", rows) as stepping:
                 raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
                                    parameter_set=fmpy_parameter_set(values))
         except FMICallException as e:
             done = len(rows)
             said, call = fmu_error(e, messages.getvalue(), logged.getvalue(),
-                                   stepping.get("component", stepping.get("starting", "")))
+                                   stepping.get("component", stepping.get("starting", "")), log)
             if "component" not in stepping:         # no step made: the run did not start
                 raise RunError(f"{said} (before the first step)", None, call) from None
             raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",

@@ -363,12 +363,19 @@ def connector_problem(kind: str | None, type_: str | None, unit: str | None, v, 
     """Why FMU variable ``v`` (an fmpy ModelVariable, None if ``source`` has none) cannot be an SSD
     connector of ``kind`` (input/output), ``type_`` (Real, ...) and ``unit`` (None: any); None if it can."""
     if v is None:
-        return f"no such variable in {source}"
+        return f"no such {kind or 'variable'} in {source}"
     if v.causality != kind or v.type != type_:
         return f"SSD says {kind} {type_}, FMU says {v.causality} {v.type}"
     if unit is not None and unit != variable_unit(v):
-        return f"SSD says unit {unit}, FMU says {variable_unit(v)}"
+        return f"SSD says unit {unit}, FMU says {variable_unit(v) or 'no unit (not declared)'}"
     return None
+
+
+def unit_not_declared(unit: str | None, v) -> bool:
+    """Whether FMU variable ``v`` (an fmpy ModelVariable or None) declares no unit where the SSD's
+    connector has ``unit``: pythonfmu 0.7.0 cannot declare units, so a candidate built with it
+    alone has none; that is a warning, not a mismatch (``wallmo fmu add-units`` adds them)."""
+    return v is not None and unit is not None and variable_unit(v) is None
 
 
 def ssd_connectors(root) -> dict[str, list[tuple[str, str | None, str | None, str | None, int]]]:

@@ -16,11 +16,12 @@ from __future__ import annotations
 import os
 import zipfile
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Mapping, NamedTuple
 
 from .ssp import (COMPONENTS, MODEL_DESCRIPTION, SSD_NAME, _model_variables, _ssv_value_element, variable_unit,
-                  check_parameters, connector_problem, parse_xml, read_zip, ssd_connectors, write_zip)
-from .text import error_line
+                  check_parameters, connector_problem, parse_xml, read_zip, ssd_connectors, unit_not_declared,
+                  write_zip)
+from .text import error_line, one_line
 
 
 class SubstitutionError(ValueError):
@@ -75,10 +76,19 @@ def unreadable_fmu(path: str | os.PathLike) -> str | None:
     return None
 
 
-def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
-                       values: Mapping[str, Any] = {}) -> list[str]:
-    """Why ``fmu`` cannot take ``component``'s place in ``ssp``: one line per mismatch, each
-    starting with the FMU's path; empty if it fits.
+class Fit(NamedTuple):
+    """How a candidate fits a component: ``problems`` (mismatches: the run is refused) and
+    ``warnings`` (connectors whose unit the candidate does not declare), one line each, each
+    starting with the FMU's path."""
+
+    problems: list[str]
+    warnings: list[str]
+
+
+def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
+                     values: Mapping[str, Any] = {}, strict: bool = False) -> Fit:
+    """How ``fmu`` fits ``component``'s place in ``ssp`` (see :class:`Fit`); with ``strict`` a
+    unit not declared is a problem too.
 
     ``values`` are the run's typed parameter values ('component.variable' -> value); those of
     ``component`` must exist in the candidate.
@@ -87,16 +97,20 @@ def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.Pat
     try:
         candidate = _model_variables(Path(fmu).read_bytes())
     except (OSError, zipfile.BadZipFile, KeyError, ValueError) as e:
-        return [f"{fmu}: not a readable FMU: {e}"]
+        return Fit([f"{fmu}: not a readable FMU: {e}"], [])
     with zipfile.ZipFile(ssp) as zf:
         root = parse_xml(zf.read(SSD_NAME), SSD_NAME)
         ours = _model_variables(zf.read(f"resources/{COMPONENTS[component]}.fmu"))
-    problems = []
+    problems, warnings = [], []
     for name, kind, type_, unit, _ in ssd_connectors(root)[component]:
         if unit is None and name in ours:
             unit = variable_unit(ours[name])
-        problem = connector_problem(kind, type_, unit, candidate.get(name), fmu.name)
-        if problem:
+        v = candidate.get(name)
+        problem = connector_problem(kind, type_, unit, v, fmu.name)
+        if problem and unit_not_declared(unit, v) and not connector_problem(kind, type_, None, v, fmu.name):
+            line = f"{fmu}: connector {component}.{name}: unit not declared (the SSD's is {unit})"
+            (problems if strict else warnings).append(line)
+        elif problem:
             problems.append(f"{fmu}: connector {component}.{name}: {problem}")
     entries = []
     for key, value in values.items():
@@ -106,7 +120,24 @@ def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.Pat
             entries.append((var, kind, text, None))
     found: list[str] = []
     check_parameters(entries, lambda n: (component, n), str(fmu), {component: candidate}, found, set())
-    return problems + [p.replace(f"({COMPONENTS[component]})", f"({fmu.name})") for p in found]
+    return Fit(problems + [p.replace(f"({COMPONENTS[component]})", f"({fmu.name})") for p in found], warnings)
+
+
+def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
+                       values: Mapping[str, Any] = {}) -> list[str]:
+    """Why ``fmu`` cannot take ``component``'s place in ``ssp``: one line per mismatch, each
+    starting with the FMU's path; empty if it fits (a unit not declared is no mismatch here:
+    see :func:`interface_report`)."""
+    return interface_report(ssp, component, fmu, values).problems
+
+
+def validation_problems(fmu: str | os.PathLike) -> list[str]:
+    """What fmpy's validation (schema, variable names, model structure, start values, units)
+    rejects in ``fmu``, one line each starting with the FMU's path; empty if it passes.  The
+    masters do not validate an FMU they run, so these do not stop a run."""
+    from fmpy.validation import validate_fmu
+
+    return [f"{fmu}: fmpy validate: {one_line(p)}" for p in validate_fmu(str(fmu))]
 
 
 def check_candidates(ssp: str | os.PathLike, fmus: Mapping[str, Path],
