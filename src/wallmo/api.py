@@ -130,11 +130,14 @@ def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", m
     except RunError as e:
         if e.data is None:
             raise
-        data = e.data
-        summary = analysis.summary(data) if len(data) else {}
-        partial = Result(scenario, strategy, master, data, summary,
-                         {"scenario": scenario, "strategy": strategy, "master": master,
-                          "wallmo_version": wallmo_version(), "error": str(e)}, None, str(e))
+        data, record = e.data, e.run
+        if record is not None:      # the whole provenance of the run, and the steps it did
+            partial = Result(scenario, record.strategy, master, data, record.summary,
+                             {**provenance({record.strategy: record}), "error": str(e)}, record, str(e))
+        else:
+            partial = Result(scenario, strategy, master, data, analysis.summary(data) if len(data) else {},
+                             {"scenario": scenario, "strategy": strategy, "master": master,
+                              "wallmo_version": wallmo_version(), "error": str(e)}, None, str(e))
         raise RunFailed(str(e), partial, e.detail) from None
     if scenario == "lift":
         record.summary[scenarios.LIFT_TIME[0]] = analysis.lift_time(record.data)
@@ -151,10 +154,22 @@ def compare(scenario: str, strategies: Sequence[str] | None = None, master: str 
     if "strategy" in params:
         raise TypeError("compare() runs every strategy (or those of `strategies`) and takes no "
                         "`strategy`: use strategies=[...], or wallmo.run(..., strategy=...) for one")
+    refuse_compare(fmus)
     ssp = Path(ssp) if ssp is not None else default_ssp()
     return {s: run(scenario, s, master, ssp=ssp, fmus=fmus, progress=progress(s) if progress else None,
                    **params)
             for s in (strategies or list(STRATEGY_IDS))}
+
+
+def refuse_compare(fmus: Mapping[str, str | os.PathLike] | None) -> None:
+    """RunError if ``compare`` cannot run with the substitutes ``fmus``: a controller without our
+    'strategy' parameter would run its own law three times under three names."""
+    from .system import substitute
+    from .system.run import checked_substitutes
+
+    problem = substitute.compare_problem(checked_substitutes(fmus))
+    if problem:
+        raise RunError(problem)
 
 
 def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
@@ -303,5 +318,8 @@ def summary_json(results: Mapping[str, Result]) -> str:
     doc: dict[str, Any] = {n: r.summary for n, r in results.items()}
     records = {n: r.run for n, r in results.items() if r.run is not None}
     doc["provenance"] = (provenance(records) if len(records) == len(results)
-                         else next(iter(results.values())).provenance)
+                         else dict(next(iter(results.values())).provenance))
+    errors = [r.error for r in results.values() if r.error]
+    if errors:
+        doc["provenance"]["error"] = errors[0]
     return json.dumps(json_value(doc), indent=1, sort_keys=True, allow_nan=False, default=str) + "\n"

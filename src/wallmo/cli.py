@@ -171,11 +171,12 @@ def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
     results = {}
     for strategy in strategies:
         with RunProgress(strategy if len(strategies) > 1 else args.scenario) as bar:
-            try:
-                results[strategy] = api.run(args.scenario, strategy, args.master, ssp=ssp, fmus=fmus,
-                                            progress=bar.update, **params)
+            try:        # keyed by the controller's name: a substitute's is its own (its model name)
+                r = api.run(args.scenario, strategy, args.master, ssp=ssp, fmus=fmus, progress=bar.update,
+                            **params)
+                results[r.strategy] = r
             except api.RunFailed as e:
-                results[strategy] = e.result
+                results[e.result.strategy] = e.result
                 break
     return results
 
@@ -234,6 +235,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from .api import refuse_compare
+
+    refuse_compare(_fmus(args))
     return _report_runs(args, _run_all(args, list(STRATEGY_IDS)))
 
 
@@ -335,6 +339,26 @@ def cmd_check(args: argparse.Namespace) -> int:
             print(f"{fmu}: {len(fit.problems)} problem(s) as the {comp} in scenario {args.scenario}{warned}")
             problems += fit.problems
     return 1 if problems else 0
+
+
+def cmd_fmu_add_units(args: argparse.Namespace) -> int:
+    """A copy of a candidate FMU (or, with --in-place, the file itself) with the SSD's units on
+    the connectors that declare none; it must pass fmpy's validation."""
+    from .system.fmu_units import add_units
+    from .system.substitute import SubstitutionError, normalise
+
+    fmu = Path(args.fmu_file)
+    out = fmu if args.in_place else Path(args.o) if args.o else fmu.with_name(f"{fmu.stem}-units.fmu")
+    if not args.in_place and out.resolve() == fmu.resolve():
+        raise CliError(f"-o {out}: that is the FMU itself; use --in-place to rewrite it")
+    try:
+        normalise({args.as_: fmu})
+        added = add_units(fmu, args.as_, _ssp_path(args), out)
+    except SubstitutionError as e:
+        raise CliError(str(e)) from None
+    print(f"wrote {out}: units on {len(added)} connector(s) of the {args.as_}"
+          + (f" ({', '.join(added)})" if added else " (every connector had one)") + "; fmpy validate: ok")
+    return 0
 
 
 def cmd_accept(args: argparse.Namespace) -> int:
@@ -576,6 +600,19 @@ def parser() -> argparse.ArgumentParser:
     acc.add_argument("pytest_args", nargs=argparse.REMAINDER,
                      help="after --: further pytest options (e.g. -- -x -v)")
     acc.set_defaults(func=cmd_accept)
+
+    fmu = sub.add_parser("fmu", help="tools for a candidate FMU")
+    fmu_sub = fmu.add_subparsers(dest="fmu_command", required=True, parser_class=ArgumentParser)
+    units = fmu_sub.add_parser("add-units", help="write the FMU with the SSD's units on the connectors of "
+                               "COMPONENT that declare none (pythonfmu cannot declare units)")
+    units.add_argument("fmu_file", metavar="FILE.fmu")
+    units.add_argument("--as", dest="as_", required=True, metavar="COMPONENT",
+                       help="the component it takes the place of: plant, controller or joystick")
+    where = units.add_mutually_exclusive_group()
+    where.add_argument("-o", metavar="OUT.fmu", help="write here (default: FILE-units.fmu beside FILE.fmu)")
+    where.add_argument("--in-place", action="store_true", help="rewrite FILE.fmu itself")
+    units.add_argument("--ssp", help="take the units from this SSP instead of build/WallMo.ssp")
+    units.set_defaults(func=cmd_fmu_add_units)
 
     bld = sub.add_parser("build", help="build the FMUs and build/WallMo.ssp if anything changed")
     bld.add_argument("--force", action="store_true")

@@ -105,7 +105,9 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
                 last = one_line(get_last_error_message())
                 said = one_line(detail[-1]) if detail else component_said(last)
                 raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
-                               data[:done], f"libcosim: {last}")
+                               data[:done], f"libcosim: {last}",
+                               finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data[:done],
+                                          messages.getvalue(), fmus, n))
             del ex
     return finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data, messages.getvalue(),
                       fmus)

@@ -54,13 +54,17 @@ class RunError(RuntimeError):
 
     ``data``: a run that failed part way holds the result of the steps it completed (rows from
     t = h, as a finished run's), else None.  ``detail``: what the message leaves out for the
-    user's sake (e.g. the FMI call that failed and its status), else "".
+    user's sake (e.g. the FMI call that failed and its status), else "".  ``run``: for a run
+    that failed part way, its :class:`Run` record (the parameters, SSP and substitutes it ran
+    with, the summary of the steps done), else None.
     """
 
-    def __init__(self, message: str, data: np.ndarray | None = None, detail: str = ""):
+    def __init__(self, message: str, data: np.ndarray | None = None, detail: str = "",
+                 run: "Run | None" = None):
         super().__init__(message)
         self.data = data
         self.detail = detail
+        self.run = run
 
 
 @dataclass
@@ -193,6 +197,7 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         if params.get("profile") is not None and not substitute.has_variable(fmus, "joystick", "scenario"):
             raise RunError(f"the joystick {fmus['joystick']} plays its own stick: it has no 'scenario' "
                            "parameter to play a profile with")
+        refuse_unreached(scenario, strategy, params, sc, values, fmus)
         try:
             values = substitute.without_our_choices(values, fmus)
             substitute.refuse_misfits(ssp, fmus, values)
@@ -218,6 +223,37 @@ def scenario_and_values(scenario: str, strategy: str | int, params: dict[str, An
     return sc, values
 
 
+#: Parameters that reach the master, not a component (and the profile, checked on its own).
+_MASTER_PARAMETERS = ("step", "stop_time", "profile")
+
+
+def refuse_unreached(scenario: str, strategy: str | int, params: dict[str, Any], sc: scenarios.Scenario,
+                     values: dict[str, Any], fmus: Mapping[str, Path]) -> None:
+    """RunError for a parameter of ``params`` that reaches no component with the substitutes
+    ``fmus``: it only shapes the stick and the joystick plays its own (it has no 'scenario'
+    parameter), or every FMU value it sets is one of our choices the substitutes lack
+    (:data:`substitute.OUR_CHOICES`, e.g. setpoint_mode).  A parameter is judged by what it
+    changes against the run without it: one given at its default changes nothing and passes."""
+    own_stick = not substitute.has_variable(fmus, "joystick", "scenario")
+    kept = substitute.without_our_choices(values, fmus)
+    for name in params:
+        if name in _MASTER_PARAMETERS:
+            continue
+        try:
+            sc0, values0 = scenario_and_values(scenario, strategy, {k: v for k, v in params.items() if k != name})
+        except RunError:            # the others need it: it reaches what it shapes
+            continue
+        # joystick.scenario only says whether the built-in stick plays: the stick is judged below
+        changed = {k for k in set(values) | set(values0) if values.get(k) != values0.get(k)} - {"joystick.scenario"}
+        if changed and not changed & set(kept):
+            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it sets "
+                           f"{', '.join(sorted(changed))}, which the substitutes "
+                           f"({', '.join(str(p) for p in fmus.values())}) do not have")
+        if not changed and own_stick and sc.profile.to_csv() != sc0.profile.to_csv():
+            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it shapes the stick, "
+                           f"and the joystick {fmus['joystick']} plays its own (it has no 'scenario' parameter)")
+
+
 def _whole_steps(stop_time: float, step: float) -> int:
     """The number of steps in a stop time given by the user; RunError if it is not whole."""
     n = int(round(stop_time / step))
@@ -240,16 +276,20 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: scenarios.Scenario,
                values: dict[str, Any], params: dict[str, Any], data: np.ndarray, messages: str,
-               fmus: Mapping[str, Path] | None = None) -> Run:
-    """The Run of a finished co-simulation: its summary and every parameter value it used
-    (with ``fmus``, the substituted components' files and SHA-256 under "components")."""
-    end = float(data["time"][-1])
+               fmus: Mapping[str, Path] | None = None, planned_steps: int | None = None) -> Run:
+    """The Run of a finished co-simulation (or of the steps done by one that failed part way):
+    its summary and every parameter value it used (with ``fmus``, the substituted components'
+    files and SHA-256 under "components").  Its strategy is :func:`substitute.controller_label`.
+    ``planned_steps``: of a failed run, the steps it was to make (its parameters' stop time)."""
+    end = float(data["time"][-1]) if len(data) else 0.0
+    planned = end if planned_steps is None else float(communication_points(planned_steps, sc.step)[-1])
     used = {**params, "payload": sc.payload, "q0": list(sc.q0), "s_max": list(sc.s_max),
-            "step": sc.step, "stop_time": end, "h_int": sc.h_int, "fmu_parameters": dict(values)}
+            "step": sc.step, "stop_time": planned, "h_int": sc.h_int, "fmu_parameters": dict(values)}
     if fmus:
         used["components"] = {c: {"file": str(p), "sha256": file_sha256(p)} for c, p in fmus.items()}
-    return Run(scenario, strategy_name(strategy), master, sc.step, end, dict(params),
-               data, summary(data, sc.targets), messages, used, ssp.name, file_sha256(ssp))
+    return Run(scenario, substitute.controller_label(strategy_name(strategy), fmus or {}), master, sc.step, end,
+               dict(params), data, summary(data, sc.targets) if len(data) else {}, messages, used, ssp.name,
+               file_sha256(ssp))
 
 
 #: FMI 2.0 statuses from fmi2Error on: a message logged with one of these says why a call failed.
@@ -574,8 +614,10 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
                                    stepping.get("component", stepping.get("starting", "")), log)
             if "component" not in stepping:         # no step made: the run did not start
                 raise RunError(f"{said} (before the first step)", None, call) from None
+            data = rows_as_result(rows, sc.step)
             raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
-                           rows_as_result(rows, sc.step), call) from None
+                           data, call, finish_run("fmpy", ssp, scenario, strategy, sc, values, params, data,
+                                                  messages.getvalue(), fmus, n)) from None
     if len(raw) != n:
         raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
     return finish_run("fmpy", ssp, scenario, strategy, sc, values, params, align_fmpy(raw, sc.step),

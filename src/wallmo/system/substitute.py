@@ -98,13 +98,8 @@ def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathL
         candidate = _model_variables(Path(fmu).read_bytes())
     except (OSError, zipfile.BadZipFile, KeyError, ValueError) as e:
         return Fit([f"{fmu}: not a readable FMU: {e}"], [])
-    with zipfile.ZipFile(ssp) as zf:
-        root = parse_xml(zf.read(SSD_NAME), SSD_NAME)
-        ours = _model_variables(zf.read(f"resources/{COMPONENTS[component]}.fmu"))
     problems, warnings = [], []
-    for name, kind, type_, unit, _ in ssd_connectors(root)[component]:
-        if unit is None and name in ours:
-            unit = variable_unit(ours[name])
+    for name, kind, type_, unit in connectors(ssp, component):
         v = candidate.get(name)
         problem = connector_problem(kind, type_, unit, v, fmu.name)
         if problem and unit_not_declared(unit, v) and not connector_problem(kind, type_, None, v, fmu.name):
@@ -121,6 +116,16 @@ def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathL
     found: list[str] = []
     check_parameters(entries, lambda n: (component, n), str(fmu), {component: candidate}, found, set())
     return Fit(problems + [p.replace(f"({COMPONENTS[component]})", f"({fmu.name})") for p in found], warnings)
+
+
+def connectors(ssp: str | os.PathLike, component: str) -> list[tuple[str, str | None, str | None, str | None]]:
+    """(name, causality, type, unit) of each connector the SSD of ``ssp`` gives ``component``; the
+    unit is the SSD's, else that of our FMU's variable of the name (None if neither has one)."""
+    with zipfile.ZipFile(ssp) as zf:
+        root = parse_xml(zf.read(SSD_NAME), SSD_NAME)
+        ours = _model_variables(zf.read(f"resources/{COMPONENTS[component]}.fmu"))
+    return [(name, kind, type_, unit if unit is not None or name not in ours else variable_unit(ours[name]))
+            for name, kind, type_, unit, _ in ssd_connectors(root)[component]]
 
 
 def interface_problems(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
@@ -182,3 +187,30 @@ def without_our_choices(values: dict[str, Any], fmus: Mapping[str, Path]) -> dic
         if key in values and not has_variable(fmus, comp, var):
             drop.add(key)
     return {k: v for k, v in values.items() if k not in drop}
+
+
+def model_name(fmu: str | os.PathLike) -> str:
+    """The modelName of an FMU's modelDescription.xml."""
+    from fmpy import read_model_description
+
+    return read_model_description(str(fmu), validate=False).modelName
+
+
+def controller_label(strategy: str, fmus: Mapping[str, Path]) -> str:
+    """How results name the controller that ran: our ``strategy``; a substitute by its model
+    name, with the strategy it was told if it has our 'strategy' parameter ("MyController
+    (robust)"), else alone: it ran its own law, not ours."""
+    if "controller" not in fmus:
+        return strategy
+    name = model_name(fmus["controller"])
+    return f"{name} ({strategy})" if has_variable(fmus, "controller", "strategy") else name
+
+
+def compare_problem(fmus: Mapping[str, Path]) -> str | None:
+    """Why ``compare`` (our controller under each strategy) cannot run with the substitutes
+    ``fmus``: a controller without our 'strategy' parameter runs its own law whatever the
+    strategy, so it would run the same law under three names; None if it can."""
+    if has_variable(fmus, "controller", "strategy"):
+        return None
+    return (f"compare runs the controller under each of our strategies, and the controller {fmus['controller']} "
+            "has no 'strategy' parameter (it runs its own law): run it once with `wallmo run` (wallmo.run)")
