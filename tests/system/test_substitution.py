@@ -34,7 +34,7 @@ def test_renamed_copy_fits_and_gives_identical_results(built, candidates, master
 
 
 @pytest.mark.parametrize("name, component, line", [
-    ("missing_input", "controller", "NoQ2.fmu: connector controller.q2: no such variable in NoQ2.fmu"),
+    ("missing_input", "controller", "NoQ2.fmu: connector controller.q2: no such input in NoQ2.fmu"),
     ("wrong_unit", "controller", "RadQ2.fmu: connector controller.q2: SSD says unit m, FMU says rad"),
     ("missing_parameter", "plant", "NoPayload.fmu: parameter payload: component plant (NoPayload.fmu) "
                                    "has no variable 'payload'"),
@@ -52,7 +52,7 @@ def test_a_misfit_is_refused_before_running_one_line_per_mismatch(built, candida
     p = wallmo_cli("check", built["ssp"], "--fmu", f"{component}={fmu}")
     assert p.returncode == 1
     assert p.stdout.splitlines() == [f"{built['ssp']}: 0 problem(s)", problems[0],
-                                     f"{fmu}: 1 problem(s) as the {component}"]
+                                     f"{fmu}: 1 problem(s) as the {component} in scenario install"]
 
 
 def test_bad_fmu_options_are_one_line(built, candidates, tmp_path):

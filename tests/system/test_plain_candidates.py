@@ -1,0 +1,239 @@
+"""Candidates a new user writes with plain pythonfmu (no units, no ranges, no FMI front end), built
+here with pythonfmu's FmuBuilder and no project helper, meeting `wallmo check`, `fmu add-units`,
+`run` and `compare` (and the API) as that user would."""
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import subprocess
+import sys
+import textwrap
+import zipfile
+from pathlib import Path
+
+import pytest
+from fmpy.validation import validate_fmu
+
+import wallmo
+
+#: A controller of its own: it commands zero joint speeds (it never moves the arm).  FAIL_AT
+#: [s] and MESSAGE: from then on each step raises RuntimeError(MESSAGE); OMIT: an output it
+#: leaves out of its interface.
+CONTROLLER = '''
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+
+IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
+FAIL_AT, MESSAGE, OMIT = {fail_at!r}, {message!r}, {omit!r}
+
+
+class {name}(Fmi2Slave):
+    description = "zero joint speeds"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.s_max_move = self.s_max_slide = self.s_max_lift = 1.0
+        self.mode, self.alpha, self.knob, self.lead = 0, 0.0, 0.0, 0
+        for n in ("q1", "q2", "q3", "qd1", "qd2", "qd3", "tau1", "tau2", "tau3", "qd_ref1", "qd_ref2", "qd_ref3",
+                  "s", "s_dot", "x_ref", "y_ref", "theta_ref"):
+            setattr(self, n, 0.0)
+        self.sat1 = self.sat2 = self.sat3 = False
+        for n in ("s_max_move", "s_max_slide", "s_max_lift"):
+            self.register_variable(Real(n, causality=PAR, variability=Fmi2Variability.fixed))
+        self.register_variable(Integer("mode", causality=IN, variability=Fmi2Variability.discrete))
+        for n in ("alpha", "knob", "q1", "q2", "q3", "qd1", "qd2", "qd3", "tau1", "tau2", "tau3"):
+            self.register_variable(Real(n, causality=IN))
+        for n in ("sat1", "sat2", "sat3"):
+            self.register_variable(Boolean(n, causality=IN, variability=Fmi2Variability.discrete))
+        for n in ("qd_ref1", "qd_ref2", "qd_ref3", "s", "s_dot", "x_ref", "y_ref", "theta_ref"):
+            if n != OMIT:
+                self.register_variable(Real(n, causality=OUT, initial=Fmi2Initial.exact))
+        self.register_variable(Integer("lead", causality=OUT, variability=Fmi2Variability.discrete,
+                                       initial=Fmi2Initial.exact))
+
+    def do_step(self, t, h):
+        if t + h > FAIL_AT + 1e-12:
+            raise RuntimeError(MESSAGE)
+        return True
+'''
+
+#: A joystick that plays its own Lift stick (no 'scenario' parameter) and raises from FAIL_AT [s] on.
+JOYSTICK = '''
+from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+
+FAIL_AT, MESSAGE = {fail_at!r}, {message!r}
+
+
+class {name}(Fmi2Slave):
+    description = "a Lift stick of its own"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.mode, self.alpha, self.knob = 3, 0.0, 1.0
+        self.x = self.y = self.theta = 0.0
+        self.register_variable(Integer("mode", causality=Fmi2Causality.output,
+                                       variability=Fmi2Variability.discrete, initial=Fmi2Initial.exact))
+        for n in ("alpha", "knob"):
+            self.register_variable(Real(n, causality=Fmi2Causality.output, initial=Fmi2Initial.exact))
+        for n in ("x", "y", "theta"):
+            self.register_variable(Real(n, causality=Fmi2Causality.input))
+
+    def do_step(self, t, h):
+        if t + h > FAIL_AT + 1e-12:
+            raise RuntimeError(MESSAGE)
+        self.alpha = min(1.0, (t + h) / 0.2)
+        return True
+'''
+
+NEVER = 1e9
+CONTROLLER_MESSAGE = "gain table lookup failed: XYZZY-17"
+JOYSTICK_MESSAGE = "stick cable unplugged: PLUGH-23"
+
+
+def build(tmp: Path, source: str, name: str, **fields) -> Path:
+    """``source`` formatted with ``name`` and ``fields``, built by pythonfmu's FmuBuilder in a child
+    process, as `pythonfmu build -f script.py` does."""
+    folder = tmp / name
+    folder.mkdir()
+    script = folder / f"{name.lower()}.py"
+    script.write_text(textwrap.dedent(source.format(name=name, **fields)))
+    code = "import sys; from pythonfmu import FmuBuilder; FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2])"
+    p = subprocess.run([sys.executable, "-c", code, str(script), str(tmp)], capture_output=True, text=True,
+                       cwd=folder)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return tmp / f"{name}.fmu"
+
+
+@pytest.fixture(scope="module")
+def plain(tmp_path_factory) -> dict[str, Path]:
+    tmp = tmp_path_factory.mktemp("plain")
+    return {
+        "zero": build(tmp, CONTROLLER, "ZeroController", fail_at=NEVER, message="", omit=None),
+        "raising": build(tmp, CONTROLLER, "RaisingController", fail_at=0.05, message=CONTROLLER_MESSAGE, omit=None),
+        "no_qd_ref3": build(tmp, CONTROLLER, "HalfController", fail_at=NEVER, message="", omit="qd_ref3"),
+        "joystick": build(tmp, JOYSTICK, "PlainJoystick", fail_at=0.1, message=JOYSTICK_MESSAGE),
+    }
+
+
+def wallmo_cli(*args):
+    return subprocess.run([sys.executable, "-m", "wallmo", *map(str, args)], capture_output=True, text=True,
+                          timeout=600)
+
+
+#: The controller's connectors that carry a unit in the SSD (all but mode, sat1-3 and lead).
+UNIT_CONNECTORS = 19
+
+
+def test_units_not_declared_are_warnings_unless_strict(built, plain):
+    fmu, ssp = plain["zero"], built["ssp"]
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={fmu}")
+    assert p.returncode == 0, p.stdout + p.stderr
+    warned = [line for line in p.stdout.splitlines() if line.startswith("warning: ")]
+    assert len(warned) == UNIT_CONNECTORS and "None" not in p.stdout
+    assert f"warning: {fmu}: connector controller.q2: unit not declared (the SSD's is m)" in warned
+    assert p.stdout.splitlines()[-1].startswith(f"{fmu}: 0 problem(s) as the controller in scenario install, "
+                                                f"{UNIT_CONNECTORS} warning(s)")
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={fmu}", "--strict")
+    assert p.returncode == 1
+    assert p.stdout.splitlines()[-1] == f"{fmu}: {UNIT_CONNECTORS} problem(s) as the controller in scenario install"
+    with pytest.warns(UserWarning, match="unit not declared") as caught:
+        assert wallmo.check_fmu("controller", fmu, ssp=ssp) == []
+    assert len(caught) == UNIT_CONNECTORS
+    assert len(wallmo.check_fmu("controller", fmu, ssp=ssp, strict=True)) == UNIT_CONNECTORS
+
+
+def test_add_units_gives_a_plain_candidate_the_ssds_units(built, plain, tmp_path):
+    fmu, ssp = plain["zero"], built["ssp"]
+    out = tmp_path / "Zero-with-units.fmu"
+    p = wallmo_cli("fmu", "add-units", fmu, "--as", "controller", "--ssp", ssp, "-o", out)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(f"wrote {out}: units on {UNIT_CONNECTORS} connector(s) of the controller")
+    assert validate_fmu(str(out)) == []
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={out}", "--strict")
+    assert p.returncode == 0 and "warning" not in p.stdout, p.stdout
+    with zipfile.ZipFile(fmu) as a, zipfile.ZipFile(out) as b:          # only modelDescription.xml differs
+        assert [i.filename for i in a.infolist()] == [i.filename for i in b.infolist()]
+        assert [n for n in a.namelist() if a.read(n) != b.read(n)] == ["modelDescription.xml"]
+    # the default: a new file beside the FMU; the FMU itself only when asked
+    copy = tmp_path / "Mine.fmu"
+    copy.write_bytes(fmu.read_bytes())
+    assert wallmo_cli("fmu", "add-units", copy, "--as", "controller", "--ssp", ssp).returncode == 0
+    assert (tmp_path / "Mine-units.fmu").is_file() and copy.read_bytes() == fmu.read_bytes()
+    p = wallmo_cli("fmu", "add-units", copy, "--as", "controller", "--ssp", ssp, "-o", copy)
+    assert p.returncode == 1 and "use --in-place" in p.stderr and copy.read_bytes() == fmu.read_bytes()
+    assert wallmo_cli("fmu", "add-units", copy, "--as", "controller", "--ssp", ssp, "--in-place").returncode == 0
+    assert wallmo.check_fmu("controller", copy, ssp=ssp, strict=True) == []
+    p = wallmo_cli("fmu", "add-units", copy, "--as", "arm", "--ssp", ssp)
+    assert p.returncode == 1 and "no component 'arm'" in p.stderr
+
+
+def test_a_missing_output_is_an_interface_problem(built, plain, tmp_path):
+    fmu, ssp = plain["no_qd_ref3"], built["ssp"]
+    line = f"{fmu}: connector controller.qd_ref3: no such output in {fmu.name}"
+    with pytest.warns(UserWarning):
+        assert wallmo.check_fmu("controller", fmu, ssp=ssp) == [line]
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={fmu}")
+    assert p.returncode == 1 and line in p.stdout.splitlines()
+    with pytest.raises(wallmo.RunError, match="^" + re.escape(line) + "$"):
+        wallmo.run("lift", ssp=ssp, fmus={"controller": fmu})
+    p = wallmo_cli("run", "lift", "--ssp", ssp, "--fmu", f"controller={fmu}", "--out", tmp_path / "o")
+    assert p.returncode == 1 and p.stderr == f"wallmo: error: {line}\n"
+
+
+def test_a_controller_of_its_own_is_named_by_its_model_name(built, plain, tmp_path):
+    fmu, ssp = plain["zero"], built["ssp"]
+    r = wallmo.run("lift", ssp=ssp, fmus={"controller": fmu})
+    assert r.strategy == "ZeroController" and r.provenance["strategies"] == ["ZeroController"]
+    assert r.data["y"][-1] == pytest.approx(r.data["y"][0], abs=1e-3)          # it never moves the panel
+    p = wallmo_cli("run", "lift", "--ssp", ssp, "--fmu", f"controller={fmu}", "--out", tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    assert lines[0].startswith("lift: ZeroController, step 0.001 s")
+    assert lines[1].split() == ["ZeroController"] and not any(s in p.stdout for s in ("nominal", "robust"))
+    doc = json.loads((tmp_path / "summary.json").read_text())
+    assert set(doc) == {"ZeroController", "provenance"} and doc["provenance"]["strategies"] == ["ZeroController"]
+
+
+def test_compare_refuses_a_controller_without_a_strategy(built, plain, tmp_path):
+    fmu, ssp = plain["zero"], built["ssp"]
+    p = wallmo_cli("compare", "lift", "--ssp", ssp, "--fmu", f"controller={fmu}", "--out", tmp_path / "o")
+    assert p.returncode == 1 and p.stderr.count("\n") == 1
+    assert "has no 'strategy' parameter (it runs its own law)" in p.stderr
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(wallmo.RunError, match="no 'strategy' parameter"):
+        wallmo.compare("lift", ssp=ssp, fmus={"controller": fmu})
+
+
+def test_a_parameter_that_reaches_no_component_is_refused(built, plain, tmp_path):
+    fmu, ssp = plain["joystick"], built["ssp"]
+    why = "alpha = 0.3 reaches no component: it shapes the stick, and the joystick"
+    p = wallmo_cli("run", "lift", "--ssp", ssp, "--fmu", f"joystick={fmu}", "--set", "alpha=0.3",
+                   "--out", tmp_path / "o")
+    assert p.returncode == 1 and why in p.stderr and p.stderr.count("\n") == 1, p.stderr
+    assert not (tmp_path / "o").exists()
+    with pytest.raises(wallmo.RunError, match=why) as e:
+        wallmo.run("lift", ssp=ssp, fmus={"joystick": fmu}, alpha=0.3)
+    assert not isinstance(e.value, wallmo.RunFailed)
+    # a parameter that reaches the plant goes: the run starts (and the joystick fails at 0.1 s)
+    with pytest.raises(wallmo.RunFailed):
+        wallmo.run("lift", ssp=ssp, fmus={"joystick": fmu}, payload=120.0)
+
+
+@pytest.mark.parametrize("component, key, message, steps", [
+    ("controller", "raising", CONTROLLER_MESSAGE, 50), ("joystick", "joystick", JOYSTICK_MESSAGE, 100)])
+def test_a_candidates_own_exception_reaches_the_user(built, plain, tmp_path, component, key, message, steps):
+    fmu, ssp = plain[key], built["ssp"]
+    with pytest.raises(wallmo.RunFailed) as e:
+        wallmo.run("lift", ssp=ssp, fmus={component: fmu})
+    assert str(e.value).startswith(f"{component}: RuntimeError('{message}') (raised in doStep); "
+                                   f"stopped at t = {steps / 1000:g} s, after {steps} of 250 steps")
+    assert "status 4" in e.value.detail
+    p = wallmo_cli("run", "lift", "--ssp", ssp, "--fmu", f"{component}={fmu}", "--out", tmp_path)
+    assert p.returncode == 1 and p.stderr.count("\n") == 1 and message in p.stderr, p.stderr
+    prov = json.loads((tmp_path / "summary.json").read_text())["provenance"]
+    assert message in prov["error"]
+    assert prov["components"][component]["file"] == str(fmu)
+    assert prov["parameters"]["payload"] == 90.0 and prov["parameters"]["stop_time"] == 0.25
+    assert prov["strategies"] == (["RaisingController"] if component == "controller" else ["nominal"])
+    assert prov["ssp"] == {"file": Path(ssp).name, "sha256": hashlib.sha256(Path(ssp).read_bytes()).hexdigest()}
+    assert prov["components"][component]["sha256"] == hashlib.sha256(fmu.read_bytes()).hexdigest()
