@@ -180,6 +180,16 @@ def test_a_missing_output_is_an_interface_problem(built, plain, tmp_path):
     assert p.returncode == 1 and p.stderr == f"wallmo: error: {line}\n"
 
 
+def test_accept_reports_a_missing_output_as_an_interface_problem(built, plain, tmp_path):
+    fmu = plain["no_qd_ref3"]
+    p = wallmo_cli("accept", "--ssp", built["ssp"], "--fmu", f"controller={fmu}", "--out", tmp_path,
+                   "-k", "interface or startup-hold")
+    assert p.returncode == 1
+    summary = (tmp_path / "summary.md").read_text()
+    assert "crashed" not in summary and "KeyError" not in summary, summary
+    assert summary.count("connector controller.qd_ref3: no such output") == 2, summary
+
+
 def test_a_controller_of_its_own_is_named_by_its_model_name(built, plain, tmp_path):
     fmu, ssp = plain["zero"], built["ssp"]
     r = wallmo.run("lift", ssp=ssp, fmus={"controller": fmu})
@@ -237,3 +247,42 @@ def test_a_candidates_own_exception_reaches_the_user(built, plain, tmp_path, com
     assert prov["strategies"] == (["RaisingController"] if component == "controller" else ["nominal"])
     assert prov["ssp"] == {"file": Path(ssp).name, "sha256": hashlib.sha256(Path(ssp).read_bytes()).hexdigest()}
     assert prov["components"][component]["sha256"] == hashlib.sha256(fmu.read_bytes()).hexdigest()
+
+
+def test_check_with_a_scenario_checks_the_values_its_run_sets(built, tmp_path):
+    """A controller whose s_max_lift admits at most 1 m/s fits install (0.05 m/s) but not lift (3 m/s):
+    `check --scenario lift` says so, with the line `run lift` refuses it with."""
+    from tests.candidates import edited_copy, variable
+
+    fmu = edited_copy(built["WallMoController"], tmp_path / "Slow.fmu",
+                      lambda r: variable(r, "s_max_lift")[0].set("max", "1"))
+    ssp = built["ssp"]
+    assert wallmo_cli("check", ssp, "--fmu", f"controller={fmu}").returncode == 0
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={fmu}", "--scenario", "lift")
+    assert p.returncode == 1
+    line = f"{fmu}: parameter s_max_lift = 3 is outside controller.s_max_lift's range [0, 1]"
+    assert p.stdout.splitlines()[1:] == [line, f"{fmu}: 1 problem(s) as the controller in scenario lift"]
+    run = wallmo_cli("run", "lift", "--ssp", ssp, "--fmu", f"controller={fmu}", "--out", tmp_path / "o")
+    assert run.returncode == 1 and run.stderr == f"wallmo: error: {line}\n"
+    assert wallmo.check_fmu("controller", fmu, ssp=ssp, scenario="lift") == [line]
+    p = wallmo_cli("check", ssp, "--fmu", f"controller={fmu}", "--scenario", "lift", "--set", "s_max=0.5")
+    assert p.returncode == 0, p.stdout
+
+
+def test_check_reports_what_fmpy_validate_rejects(built, tmp_path):
+    from lxml import etree
+
+    from tests.candidates import edited_copy
+
+    def undefined_unit(root):
+        sv = etree.SubElement(root.find("ModelVariables"), "ScalarVariable", name="odometer",
+                              valueReference="99999", causality="local")
+        etree.SubElement(sv, "Real", unit="furlong")
+
+    fmu = edited_copy(built["WallMoController"], tmp_path / "Furlong.fmu", undefined_unit)
+    problems = validate_fmu(str(fmu))
+    assert len(problems) == 1 and 'The unit "furlong"' in problems[0]
+    p = wallmo_cli("check", built["ssp"], "--fmu", f"controller={fmu}")
+    assert p.returncode == 1
+    assert f"{fmu}: fmpy validate: {problems[0]}" in p.stdout.splitlines()
+    assert wallmo.check_fmu("controller", fmu, ssp=built["ssp"]) == [f"{fmu}: fmpy validate: {problems[0]}"]

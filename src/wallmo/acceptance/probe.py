@@ -74,6 +74,9 @@ def startup_hold(path: str, unzipped: str, md) -> dict[str, Any]:
     """The controller commands qd_ref = 0 on every step whose measurements are no valid state."""
     failures, checked = [], 0
     refs = [f"qd_ref{i}" for i in (1, 2, 3)]
+    missing = [r for r in refs if r not in {v.name for v in md.modelVariables}]
+    if missing:             # an interface problem, as `wallmo check` reports it
+        return {"failures": [f"connector controller.{r}: no such output" for r in missing], "checked": 0}
     for k, (q, qd) in enumerate(INVALID_STATES):
         f = Instance(path, unzipped, md, f"hold{k}")
         f.set(s_max_lift=3.0)
