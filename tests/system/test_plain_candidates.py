@@ -286,3 +286,11 @@ def test_check_reports_what_fmpy_validate_rejects(built, tmp_path):
     assert p.returncode == 1
     assert f"{fmu}: fmpy validate: {problems[0]}" in p.stdout.splitlines()
     assert wallmo.check_fmu("controller", fmu, ssp=built["ssp"]) == [f"{fmu}: fmpy validate: {problems[0]}"]
+
+
+def test_a_candidates_own_exception_reaches_the_user_under_libcosim(built, plain):
+    with pytest.raises(wallmo.RunFailed) as e:
+        wallmo.run("lift", master="libcosim", ssp=built["ssp"], fmus={"controller": plain["raising"]})
+    assert str(e.value).startswith(f"controller: RuntimeError('{CONTROLLER_MESSAGE}') (raised in doStep); stopped")
+    assert e.value.result.provenance["strategies"] == ["RaisingController"]
+    assert e.value.result.provenance["components"]["controller"]["file"] == str(plain["raising"])

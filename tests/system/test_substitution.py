@@ -30,6 +30,7 @@ def test_renamed_copy_fits_and_gives_identical_results(built, candidates, master
     for f in ours.data.dtype.names:
         assert np.array_equal(ours.data[f], theirs.data[f]), f
     assert theirs.provenance["components"]["controller"]["file"] == str(fmu)
+    assert theirs.strategy == "MyController-robust" and theirs.provenance["strategies"] == ["MyController-robust"]
     assert "components" not in ours.provenance
 
 

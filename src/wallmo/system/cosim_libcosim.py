@@ -34,8 +34,8 @@ import numpy as np
 from .. import scenarios
 from ..simulation import DTYPE
 from . import interrupts
-from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, finish_run, fmu_error,
-                  prepare_run, ssp_with_profile)
+from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, exception_said, finish_run,
+                  fmu_error, prepare_run, ssp_with_profile)
 from .ssp import COMPONENTS, bound_values, fmu_variables, rebind_ssp
 from .text import one_line
 
@@ -118,7 +118,7 @@ def component_said(last_error: str) -> str:
     Model error: stick lost at t = 0.1 s" -> "joystick: stick lost at t = 0.1 s"); the message
     itself if it is not of that form, "a step failed" if it is empty."""
     m = re.fullmatch(r"(?:[\w ]+ error: )?(\w+): Model error: (.+)", last_error)
-    return f"{m[1]}: {m[2]}" if m else last_error or "a step failed"
+    return f"{m[1]}: {exception_said(m[2])}" if m else last_error or "a step failed"
 
 
 def _initialise_each(ssp: Path, values: dict[str, Any], tmp: Path, messages: io.StringIO) -> None:

@@ -292,11 +292,20 @@ def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: s
                file_sha256(ssp))
 
 
-#: FMI 2.0 statuses from fmi2Error on: a message logged with one of these says why a call failed.
-_LOGGED_ERROR = 3
-#: How pythonfmu 0.7.0 logs a Python exception of a slave (with fmi2Fatal): the FMI call, then
-#: the exception (its repr, or a traceback whose last line is the exception).
-_PYTHONFMU_EXCEPTION = re.compile(r"Fatal py exception encountered: \[(\w+)\][^\n]*\n(.*)", re.S)
+#: How pythonfmu 0.7.0 logs a Python exception of a slave (with fmi2Fatal): the FMI call and the
+#: C API call that raised, then on the next line the exception (its repr; libcosim's message has
+#: it on the same line).
+_PYTHONFMU_EXCEPTION = re.compile(r"Fatal py exception encountered: \[(\w+)\]\s*PyObject_\w+\s+(.*)", re.S)
+
+
+def exception_said(text: str) -> str:
+    """``text`` as one line; a Python exception pythonfmu logged is shown as the exception and
+    the FMI call it ended ("RuntimeError('...') (raised in doStep)")."""
+    m = _PYTHONFMU_EXCEPTION.search(text.strip())
+    if m is None:
+        return one_line(text)
+    lines = [x for x in m.group(2).strip().splitlines() if x.strip()]
+    return one_line(f"{text[:m.start()]}{lines[-1] if lines else 'a Python exception'} (raised in {m.group(1)})")
 
 
 def logged_error(log: Sequence[tuple[str, int, str]], component: str = "") -> str:
@@ -304,15 +313,12 @@ def logged_error(log: Sequence[tuple[str, int, str]], component: str = "") -> st
     :func:`fmu_logger` records them), ``component``'s if it logged one, as one line; a Python
     exception that pythonfmu logged is shown as the exception and the FMI call it ended; "" if
     none."""
-    errors = [(who, text) for who, status, text in log if status >= _LOGGED_ERROR]
+    from fmpy.fmi2 import fmi2Error
+
+    # a message logged with fmi2Error or fmi2Fatal says why a call failed
+    errors = [(who, text) for who, status, text in log if status >= fmi2Error]
     own = [text for who, text in errors if who == component] or [text for _, text in errors]
-    if not own:
-        return ""
-    m = _PYTHONFMU_EXCEPTION.match(own[-1].strip())
-    if m:
-        lines = [x for x in m.group(2).strip().splitlines() if x.strip()]
-        return one_line(f"{lines[-1] if lines else 'a Python exception'} (raised in {m.group(1)})")
-    return one_line(own[-1])
+    return exception_said(own[-1]) if own else ""
 
 
 @contextlib.contextmanager

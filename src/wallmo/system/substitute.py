@@ -198,12 +198,12 @@ def model_name(fmu: str | os.PathLike) -> str:
 
 def controller_label(strategy: str, fmus: Mapping[str, Path]) -> str:
     """How results name the controller that ran: our ``strategy``; a substitute by its model
-    name, with the strategy it was told if it has our 'strategy' parameter ("MyController
-    (robust)"), else alone: it ran its own law, not ours."""
+    name, with the strategy it was told if it has our 'strategy' parameter ("MyController-robust",
+    also a file name: compare's results_<name>.csv), else alone: it ran its own law, not ours."""
     if "controller" not in fmus:
         return strategy
     name = model_name(fmus["controller"])
-    return f"{name} ({strategy})" if has_variable(fmus, "controller", "strategy") else name
+    return f"{name}-{strategy}" if has_variable(fmus, "controller", "strategy") else name
 
 
 def compare_problem(fmus: Mapping[str, Path]) -> str | None:
