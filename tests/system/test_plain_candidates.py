@@ -224,6 +224,8 @@ def test_a_parameter_that_reaches_no_component_is_refused(built, plain, tmp_path
     with pytest.raises(wallmo.RunError, match=why) as e:
         wallmo.run("lift", ssp=ssp, fmus={"joystick": fmu}, alpha=0.3)
     assert not isinstance(e.value, wallmo.RunFailed)
+    p = wallmo_cli("check", ssp, "--fmu", f"joystick={fmu}", "--scenario", "lift", "--set", "alpha=0.3")
+    assert p.returncode == 1 and f"{fmu}: parameter {why}" in p.stdout, p.stdout
     # a parameter that reaches the plant goes: the run starts (and the joystick fails at 0.1 s)
     with pytest.raises(wallmo.RunFailed):
         wallmo.run("lift", ssp=ssp, fmus={"joystick": fmu}, payload=120.0)
