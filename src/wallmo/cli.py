@@ -356,6 +356,8 @@ def cmd_fmu_add_units(args: argparse.Namespace) -> int:
         added = add_units(fmu, args.as_, _ssp_path(args), out)
     except SubstitutionError as e:
         raise CliError(str(e)) from None
+    except OSError as e:
+        raise CliError(f"cannot write {out}: {e.strerror or e}") from None
     print(f"wrote {out}: units on {len(added)} connector(s) of the {args.as_}"
           + (f" ({', '.join(added)})" if added else " (every connector had one)") + "; fmpy validate: ok")
     return 0

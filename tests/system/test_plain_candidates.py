@@ -165,6 +165,9 @@ def test_add_units_gives_a_plain_candidate_the_ssds_units(built, plain, tmp_path
     assert wallmo.check_fmu("controller", copy, ssp=ssp, strict=True) == []
     p = wallmo_cli("fmu", "add-units", copy, "--as", "arm", "--ssp", ssp)
     assert p.returncode == 1 and "no component 'arm'" in p.stderr
+    p = wallmo_cli("fmu", "add-units", copy, "--as", "controller", "--ssp", ssp, "-o", tmp_path / "no" / "x.fmu")
+    assert p.returncode == 1 and p.stderr == f"wallmo: error: cannot write {tmp_path / 'no' / 'x.fmu'}: " \
+                                             "No such file or directory\n"
 
 
 def test_a_missing_output_is_an_interface_problem(built, plain, tmp_path):
