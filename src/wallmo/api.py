@@ -130,11 +130,14 @@ def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", m
     except RunError as e:
         if e.data is None:
             raise
-        data = e.data
-        summary = analysis.summary(data) if len(data) else {}
-        partial = Result(scenario, strategy, master, data, summary,
-                         {"scenario": scenario, "strategy": strategy, "master": master,
-                          "wallmo_version": wallmo_version(), "error": str(e)}, None, str(e))
+        data, record = e.data, e.run
+        if record is not None:      # the whole provenance of the run, and the steps it did
+            partial = Result(scenario, record.strategy, master, data, record.summary,
+                             {**provenance({record.strategy: record}), "error": str(e)}, record, str(e))
+        else:
+            partial = Result(scenario, strategy, master, data, analysis.summary(data) if len(data) else {},
+                             {"scenario": scenario, "strategy": strategy, "master": master,
+                              "wallmo_version": wallmo_version(), "error": str(e)}, None, str(e))
         raise RunFailed(str(e), partial, e.detail) from None
     if scenario == "lift":
         record.summary[scenarios.LIFT_TIME[0]] = analysis.lift_time(record.data)
@@ -151,39 +154,68 @@ def compare(scenario: str, strategies: Sequence[str] | None = None, master: str 
     if "strategy" in params:
         raise TypeError("compare() runs every strategy (or those of `strategies`) and takes no "
                         "`strategy`: use strategies=[...], or wallmo.run(..., strategy=...) for one")
+    refuse_compare(fmus)
     ssp = Path(ssp) if ssp is not None else default_ssp()
     return {s: run(scenario, s, master, ssp=ssp, fmus=fmus, progress=progress(s) if progress else None,
                    **params)
             for s in (strategies or list(STRATEGY_IDS))}
 
 
+def refuse_compare(fmus: Mapping[str, str | os.PathLike] | None) -> None:
+    """RunError if ``compare`` cannot run with the substitutes ``fmus``: a controller without our
+    'strategy' parameter would run its own law three times under three names."""
+    from .system import substitute
+    from .system.run import checked_substitutes
+
+    problem = substitute.compare_problem(checked_substitutes(fmus))
+    if problem:
+        raise RunError(problem)
+
+
 def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
-              scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal",
-              **params: Any) -> list[str]:
+              scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", *,
+              strict: bool = False, **params: Any) -> list[str]:
     """Why ``fmu`` cannot take ``component``'s ("plant", "controller", "joystick") place in the
     SSP: one line per mismatch (a connector the SSD wires that is missing or differs in
     causality, type or unit; a parameter the run of ``scenario`` with ``params`` sets that is
-    missing, of another type or out of the candidate's range).  Empty if it fits.  RunError
-    (one line) for an unknown component, scenario or parameter, or a file that is not an FMU
-    or not a readable SSP."""
+    missing, of another type or out of the candidate's range; what fmpy's validation rejects).
+    Empty if it fits.  A connector whose unit the FMU does not declare (pythonfmu cannot) is a
+    UserWarning "unit not declared", or with ``strict`` a mismatch.  RunError (one line) for an
+    unknown component, scenario or parameter, or a file that is not an FMU or not a readable SSP."""
+    import warnings
+
+    fit = interface_fit(component, fmu, ssp, scenario, strategy, strict, **params)
+    for line in fit.warnings:
+        warnings.warn(line, UserWarning, stacklevel=2)
+    return fit.problems
+
+
+def interface_fit(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
+                  scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal",
+                  strict: bool = False, **params: Any):
+    """:func:`check_fmu`'s findings as a :class:`wallmo.system.substitute.Fit` (problems, warnings),
+    for the parameter values a run of ``scenario`` with ``params`` would use."""
     import zipfile
 
     from .system import substitute
-    from .system.run import checked_substitutes, parameter_values, unreadable_ssp
+    from .system.run import checked_substitutes, refuse_unreached, scenario_and_values, unreadable_ssp
 
     ssp = Path(ssp) if ssp is not None else default_ssp()
     if not ssp.is_file():
         raise RunError(f"{ssp}: no such SSP file")
     fmus = checked_substitutes({component: fmu})
+    sc, values = scenario_and_values(scenario, strategy, dict(params))
     try:
-        values = substitute.without_our_choices(
-            parameter_values(scenario, strategy, **{k: v for k, v in params.items() if k != "profile"}), fmus)
-    except ValueError as e:
-        raise RunError(str(e)) from None
-    try:
-        return substitute.check_candidates(ssp, fmus, values)
+        fit = substitute.interface_report(ssp, component, fmus[component],
+                                          substitute.without_our_choices(values, fmus), strict)
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise RunError(unreadable_ssp(ssp, e)) from None
+    fit.problems.extend(substitute.validation_problems(fmus[component]))
+    try:                    # a parameter the run would refuse as reaching nothing
+        refuse_unreached(scenario, strategy, dict(params), sc, values, fmus)
+    except RunError as e:
+        fit.problems.append(f"{fmus[component]}: {e}")
+    return fit
 
 
 # -- what a test asserts on ------------------------------------------------------------
@@ -290,5 +322,8 @@ def summary_json(results: Mapping[str, Result]) -> str:
     doc: dict[str, Any] = {n: r.summary for n, r in results.items()}
     records = {n: r.run for n, r in results.items() if r.run is not None}
     doc["provenance"] = (provenance(records) if len(records) == len(results)
-                         else next(iter(results.values())).provenance)
+                         else dict(next(iter(results.values())).provenance))
+    errors = [r.error for r in results.values() if r.error]
+    if errors:
+        doc["provenance"]["error"] = errors[0]
     return json.dumps(json_value(doc), indent=1, sort_keys=True, allow_nan=False, default=str) + "\n"

@@ -19,6 +19,7 @@ import hashlib
 import io
 import math
 import os
+import re
 import shutil
 import tempfile
 import zipfile
@@ -53,13 +54,17 @@ class RunError(RuntimeError):
 
     ``data``: a run that failed part way holds the result of the steps it completed (rows from
     t = h, as a finished run's), else None.  ``detail``: what the message leaves out for the
-    user's sake (e.g. the FMI call that failed and its status), else "".
+    user's sake (e.g. the FMI call that failed and its status), else "".  ``run``: for a run
+    that failed part way, its :class:`Run` record (the parameters, SSP and substitutes it ran
+    with, the summary of the steps done), else None.
     """
 
-    def __init__(self, message: str, data: np.ndarray | None = None, detail: str = ""):
+    def __init__(self, message: str, data: np.ndarray | None = None, detail: str = "",
+                 run: "Run | None" = None):
         super().__init__(message)
         self.data = data
         self.detail = detail
+        self.run = run
 
 
 @dataclass
@@ -175,15 +180,7 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         params["step"] = step
     if stop_time is not None:
         params["stop_time"] = stop_time
-    scenario_params = {k: v for k, v in params.items() if k != "profile"}
-    try:
-        sc = scenarios.get(scenario, **scenario_params)
-        values = parameter_values(scenario, strategy, **scenario_params)
-        if params.get("profile") is not None:
-            sc = sc.with_changes(profile=Profile.from_csv(params["profile"]), operator=None)
-            values["joystick.scenario"] = 0         # the profile embedded in the joystick FMU
-    except ValueError as e:
-        raise RunError(str(e)) from None
+    sc, values = scenario_and_values(scenario, strategy, params)
     if "stop_time" in params:
         n = _whole_steps(sc.stop_time, sc.step)
     elif params.get("profile") is not None:        # play the whole profile
@@ -200,12 +197,61 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         if params.get("profile") is not None and not substitute.has_variable(fmus, "joystick", "scenario"):
             raise RunError(f"the joystick {fmus['joystick']} plays its own stick: it has no 'scenario' "
                            "parameter to play a profile with")
+        refuse_unreached(scenario, strategy, params, sc, values, fmus)
         try:
             values = substitute.without_our_choices(values, fmus)
             substitute.refuse_misfits(ssp, fmus, values)
         except substitute.SubstitutionError as e:
             raise RunError(str(e)) from None
     return ssp, sc, values, n
+
+
+def scenario_and_values(scenario: str, strategy: str | int, params: dict[str, Any]
+                        ) -> tuple[scenarios.Scenario, dict[str, Any]]:
+    """(Scenario, typed 'component.variable' values) of a run of ``scenario`` with ``params``
+    (which may hold ``profile``, a joystick CSV); RunError for a value the scenario refuses.
+    ``wallmo check`` checks a candidate against these same values."""
+    scenario_params = {k: v for k, v in params.items() if k != "profile"}
+    try:
+        sc = scenarios.get(scenario, **scenario_params)
+        values = parameter_values(scenario, strategy, **scenario_params)
+        if params.get("profile") is not None:
+            sc = sc.with_changes(profile=Profile.from_csv(params["profile"]), operator=None)
+            values["joystick.scenario"] = 0         # the profile embedded in the joystick FMU
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    return sc, values
+
+
+#: Parameters that reach the master, not a component (and the profile, checked on its own).
+_MASTER_PARAMETERS = ("step", "stop_time", "profile")
+
+
+def refuse_unreached(scenario: str, strategy: str | int, params: dict[str, Any], sc: scenarios.Scenario,
+                     values: dict[str, Any], fmus: Mapping[str, Path]) -> None:
+    """RunError for a parameter of ``params`` that reaches no component with the substitutes
+    ``fmus``: it only shapes the stick and the joystick plays its own (it has no 'scenario'
+    parameter), or every FMU value it sets is one of our choices the substitutes lack
+    (:data:`substitute.OUR_CHOICES`, e.g. setpoint_mode).  A parameter is judged by what it
+    changes against the run without it: one given at its default changes nothing and passes."""
+    own_stick = not substitute.has_variable(fmus, "joystick", "scenario")
+    kept = substitute.without_our_choices(values, fmus)
+    for name in params:
+        if name in _MASTER_PARAMETERS:
+            continue
+        try:
+            sc0, values0 = scenario_and_values(scenario, strategy, {k: v for k, v in params.items() if k != name})
+        except RunError:            # the others need it: it reaches what it shapes
+            continue
+        # joystick.scenario only says whether the built-in stick plays: the stick is judged below
+        changed = {k for k in set(values) | set(values0) if values.get(k) != values0.get(k)} - {"joystick.scenario"}
+        if changed and not changed & set(kept):
+            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it sets "
+                           f"{', '.join(sorted(changed))}, which the substitutes "
+                           f"({', '.join(str(p) for p in fmus.values())}) do not have")
+        if not changed and own_stick and sc.profile.to_csv() != sc0.profile.to_csv():
+            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it shapes the stick, "
+                           f"and the joystick {fmus['joystick']} plays its own (it has no 'scenario' parameter)")
 
 
 def _whole_steps(stop_time: float, step: float) -> int:
@@ -230,25 +276,102 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: scenarios.Scenario,
                values: dict[str, Any], params: dict[str, Any], data: np.ndarray, messages: str,
-               fmus: Mapping[str, Path] | None = None) -> Run:
-    """The Run of a finished co-simulation: its summary and every parameter value it used
-    (with ``fmus``, the substituted components' files and SHA-256 under "components")."""
-    end = float(data["time"][-1])
+               fmus: Mapping[str, Path] | None = None, planned_steps: int | None = None) -> Run:
+    """The Run of a finished co-simulation (or of the steps done by one that failed part way):
+    its summary and every parameter value it used (with ``fmus``, the substituted components'
+    files and SHA-256 under "components").  Its strategy is :func:`substitute.controller_label`.
+    ``planned_steps``: of a failed run, the steps it was to make (its parameters' stop time)."""
+    end = float(data["time"][-1]) if len(data) else 0.0
+    planned = end if planned_steps is None else float(communication_points(planned_steps, sc.step)[-1])
     used = {**params, "payload": sc.payload, "q0": list(sc.q0), "s_max": list(sc.s_max),
-            "step": sc.step, "stop_time": end, "h_int": sc.h_int, "fmu_parameters": dict(values)}
+            "step": sc.step, "stop_time": planned, "h_int": sc.h_int, "fmu_parameters": dict(values)}
     if fmus:
         used["components"] = {c: {"file": str(p), "sha256": file_sha256(p)} for c, p in fmus.items()}
-    return Run(scenario, strategy_name(strategy), master, sc.step, end, dict(params),
-               data, summary(data, sc.targets), messages, used, ssp.name, file_sha256(ssp))
+    return Run(scenario, substitute.controller_label(strategy_name(strategy), fmus or {}), master, sc.step, end,
+               dict(params), data, summary(data, sc.targets) if len(data) else {}, messages, used, ssp.name,
+               file_sha256(ssp))
 
 
-def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "") -> tuple[str, str]:
+#: How pythonfmu 0.7.0 logs a Python exception of a slave (with fmi2Fatal): the FMI call and the
+#: C API call that raised, then on the next line the exception (its repr; libcosim's message has
+#: it on the same line).
+_PYTHONFMU_EXCEPTION = re.compile(r"Fatal py exception encountered: \[(\w+)\]\s*PyObject_\w+\s+(.*)", re.S)
+
+
+def exception_said(text: str) -> str:
+    """``text`` as one line; a Python exception pythonfmu logged is shown as the exception and
+    the FMI call it ended ("RuntimeError('...') (raised in doStep)")."""
+    m = _PYTHONFMU_EXCEPTION.search(text.strip())
+    if m is None:
+        return one_line(text)
+    lines = [x for x in m.group(2).strip().splitlines() if x.strip()]
+    return one_line(f"{text[:m.start()]}{lines[-1] if lines else 'a Python exception'} (raised in {m.group(1)})")
+
+
+def logged_error(log: Sequence[tuple[str, int, str]], component: str = "") -> str:
+    """The last error (or fatal) message in ``log`` ((instance, FMI status, text) as
+    :func:`fmu_logger` records them), ``component``'s if it logged one, as one line; a Python
+    exception that pythonfmu logged is shown as the exception and the FMI call it ended; "" if
+    none."""
+    from fmpy.fmi2 import fmi2Error
+
+    # a message logged with fmi2Error or fmi2Fatal says why a call failed
+    errors = [(who, text) for who, status, text in log if status >= fmi2Error]
+    own = [text for who, text in errors if who == component] or [text for _, text in errors]
+    return exception_said(own[-1]) if own else ""
+
+
+@contextlib.contextmanager
+def fmu_logger(log: list[tuple[str, int, str]], instances: set[str]):
+    """Within this, the FMUs fmpy's SSP master instantiates as one of ``instances`` log with
+    logging on, through a logger callback that appends (instance, FMI status, message) to
+    ``log``.  fmpy instantiates with logging off, and a pythonfmu slave then keeps a Python
+    exception's text to itself: only "fmi2DoStep failed with status 4" would reach the user."""
+    import fmpy.ssp.simulation as fmpy_ssp
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+    def logger(component, instance, status, category, message):
+        log.append((instance.decode("utf-8", "replace"), int(status), message.decode("utf-8", "replace")))
+
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    try:        # fmpy's native proxy formats a message's printf arguments, as its default logger does
+        from ctypes import byref
+
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(callbacks))
+    except Exception:           # no proxy for this platform: the messages come unformatted
+        pass
+
+    class FMU2LoggedSlave(FMU2Slave):      # fmpy finds the FMI functions by the "FMU2" prefix
+        def instantiate(self, visible=False, callbacks_=None, loggingOn=False):
+            if self.instanceName in instances:
+                return super().instantiate(visible, callbacks, True)
+            return super().instantiate(visible, callbacks_, loggingOn)
+
+    original = fmpy_ssp.FMU2Slave
+    fmpy_ssp.FMU2Slave = FMU2LoggedSlave
+    try:
+        yield log
+    finally:
+        fmpy_ssp.FMU2Slave = original
+
+
+def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "",
+              log: Sequence[tuple[str, int, str]] = ()) -> tuple[str, str]:
     """(one line for the user, the FMI plumbing) of a failed FMI call: the line says what the
     FMU said (the last error a slave wrote to stderr, which names the model and instance, else
-    the last error fmpy's logger printed) and names ``component``; the plumbing is the failed
-    call and its status (fmpy's exception), the line itself only when the FMU said nothing."""
-    lines = stderr.strip().splitlines() or [line.partition("] ")[2] for line in stdout.strip().splitlines()
-                                            if line.startswith(("[ERROR] ", "[FATAL] "))]
+    the last error it logged through :func:`fmu_logger`'s ``log``, else the last error fmpy's
+    logger printed) and names ``component``; the plumbing is the failed call and its status
+    (fmpy's exception), the line itself only when the FMU said nothing."""
+    said_in_log = logged_error(log, component)
+    lines = (stderr.strip().splitlines() or ([said_in_log] if said_in_log else [])
+             or [line.partition("] ")[2] for line in stdout.strip().splitlines()
+                 if line.startswith(("[ERROR] ", "[FATAL] "))])
     call = one_line(e).rstrip(".")          # fmpy's text ends in a full stop: the line goes on
     said = one_line(lines[-1]) if lines else call
     if component and f"'{component}'" not in said:
@@ -483,20 +606,24 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
         run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus, setup)
         logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
+        log: list[tuple[str, int, str]] = []    # the candidates' messages, by our logger
         reuse = unpacked_once() if setup == "worker" and not fmus else contextlib.nullcontext()
         try:
             with contextlib.redirect_stderr(messages), contextlib.redirect_stdout(logged), reuse, \
-                    interrupts.deferred(), fmpy_steps(progress, n, "plant", rows) as stepping:
+                    fmu_logger(log, set(fmus)), interrupts.deferred(), \
+                    fmpy_steps(progress, n, "plant", rows) as stepping:
                 raw = simulate_ssp(str(run_ssp), stop_time=(n - 0.5) * sc.step, step_size=sc.step,
                                    parameter_set=fmpy_parameter_set(values))
         except FMICallException as e:
             done = len(rows)
             said, call = fmu_error(e, messages.getvalue(), logged.getvalue(),
-                                   stepping.get("component", stepping.get("starting", "")))
+                                   stepping.get("component", stepping.get("starting", "")), log)
             if "component" not in stepping:         # no step made: the run did not start
                 raise RunError(f"{said} (before the first step)", None, call) from None
+            data = rows_as_result(rows, sc.step)
             raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
-                           rows_as_result(rows, sc.step), call) from None
+                           data, call, finish_run("fmpy", ssp, scenario, strategy, sc, values, params, data,
+                                                  messages.getvalue(), fmus, n)) from None
     if len(raw) != n:
         raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
     return finish_run("fmpy", ssp, scenario, strategy, sc, values, params, align_fmpy(raw, sc.step),
