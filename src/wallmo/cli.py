@@ -338,7 +338,7 @@ def cmd_accept(args: argparse.Namespace) -> int:
     import subprocess
     import tempfile
 
-    from .acceptance.cases import QUICK
+    from .acceptance.cases import quick
     from .acceptance.report import write_summary
     from .system import interrupts
     from .system.run import file_sha256
@@ -361,12 +361,14 @@ def cmd_accept(args: argparse.Namespace) -> int:
         if problem:
             raise CliError(problem.replace("the output folder", "the --junitxml folder"))
     out.mkdir(parents=True, exist_ok=True)          # pytest's --rootdir
-    select = [f"({' or '.join(QUICK)})"] if args.quick else []
+    select = [f"({' or '.join(quick(fmus))})"] if args.quick else []
     select += [f"({args.k})"] if args.k else []
     with tempfile.TemporaryDirectory(prefix="wallmo_accept_") as tmp:
         ini = Path(tmp) / "pytest.ini"        # the suite's own settings, not those of the folder it runs in
         ini.write_text("[pytest]\n")
+        # --basetemp: pytest's own numbered folders, which it prunes, are the user's, not the suite's
         cmd = [sys.executable, "-m", "pytest", "-c", str(ini), "--rootdir", str(out), "-p", "no:cacheprovider",
+               "--basetemp", str(Path(tmp) / "basetemp"),
                "-p", "wallmo.acceptance.plugin", "--pyargs", "wallmo.acceptance", "-rfE",
                f"--junitxml={junit}", "--wallmo-results", str(results), "--wallmo-strategy", args.strategy,
                "--wallmo-master", args.master, "--wallmo-ssp", str(ssp)]

@@ -72,6 +72,16 @@ class Primitive:
         """d beta / d s at s [m/unit s, m/unit s, rad/unit s]."""
         raise NotImplementedError
 
+    def progress(self, pose: Pose, xe0: Pose, p: RobotParams = DEFAULT) -> float:
+        """The path parameter s [unit s] of the point of the path nearest to ``pose`` (the pose
+        projected onto the path that starts at ``xe0``)."""
+        raise NotImplementedError
+
+    def deviation(self, pose: Pose, xe0: Pose, p: RobotParams = DEFAULT) -> tuple[float, float]:
+        """(position [m], angle [rad]) distance of ``pose`` from the path that starts at ``xe0``:
+        what the path keeps and the pose does not."""
+        raise NotImplementedError
+
 
 class Move(Primitive):
     def pose(self, s, xe0, p=DEFAULT):
@@ -79,6 +89,13 @@ class Move(Primitive):
 
     def tangent(self, s, xe0, p=DEFAULT):
         return (1.0, 0.0, 0.0)
+
+    def progress(self, pose, xe0, p=DEFAULT):
+        return pose[0] - xe0[0]
+
+    def deviation(self, pose, xe0, p=DEFAULT):
+        """Move keeps y and theta."""
+        return abs(pose[1] - xe0[1]), abs(pose[2] - xe0[2])
 
 
 class Slide(Primitive):
@@ -89,6 +106,15 @@ class Slide(Primitive):
     def tangent(self, s, xe0, p=DEFAULT):
         return (0.0, -2 * p.delta_y * math.sin(xe0[2] + s), 1.0)
 
+    def progress(self, pose, xe0, p=DEFAULT):
+        return pose[2] - xe0[2]
+
+    def deviation(self, pose, xe0, p=DEFAULT):
+        """Slide keeps x and y - 2 delta_y cos theta (its arc); theta is its parameter, so no
+        angle is off the path."""
+        arc = (pose[1] - 2 * p.delta_y * math.cos(pose[2])) - (xe0[1] - 2 * p.delta_y * math.cos(xe0[2]))
+        return math.hypot(pose[0] - xe0[0], arc), 0.0
+
 
 class Lift(Primitive):
     def pose(self, s, xe0, p=DEFAULT):
@@ -96,6 +122,13 @@ class Lift(Primitive):
 
     def tangent(self, s, xe0, p=DEFAULT):
         return (0.0, 1.0, 0.0)
+
+    def progress(self, pose, xe0, p=DEFAULT):
+        return pose[1] - xe0[1]
+
+    def deviation(self, pose, xe0, p=DEFAULT):
+        """Lift keeps x and theta."""
+        return abs(pose[0] - xe0[0]), abs(pose[2] - xe0[2])
 
 
 MOVE = Move(Mode.MOVE.label, Mode.MOVE, "m")

@@ -77,16 +77,21 @@ def test_pytest_directly_with_the_candidate_from_the_environment(built, candidat
 @pytest.mark.long
 @pytest.mark.parametrize("strategy", ["robust", "nominal", "paper"])
 def test_every_case_for_our_strategies(built, tmp_path, strategy):
-    """Robust passes every case; nominal and paper fail saturation strokes (the paper's point),
-    and nothing else."""
+    """Robust passes every case; nominal and paper fail every saturation stroke and nothing else
+    (docs/acceptance.md gives each one's reasons); paper's Lift up at 90 kg stays within 1.5 mm
+    of the path but takes the panel down, the wrong way."""
     p, got = accept(tmp_path, "--ssp", built["ssp"], "--strategy", strategy)
     assert len(got) == len(CASES) + 1
     failed = {c for c, o in got.items() if o.outcome != "passed"}
     if strategy == "robust":
         assert p.returncode == 0 and not failed
     else:
-        assert p.returncode == 1 and failed <= STROKES and len(failed) >= 20
-        assert all("path error" in got[c].message for c in failed)
+        assert p.returncode == 1 and failed == STROKES
+        assert all("path error" in got[c].message or "angle error" in got[c].message for c in failed)
+    if strategy == "paper":
+        for c in ("lift+3-90kg", "lift+4.32-90kg"):
+            assert "path error" not in got[c].message and "no progress" in got[c].message
+            assert "the wrong way" in got[c].message
 
 
 def test_ctrl_c_while_accept_starts(built, tmp_path):

@@ -6,12 +6,23 @@ from typing import Any
 
 from .. import api, scenarios, study_cases
 from ..params import DEFAULT
+from .criteria import (AtRest, EffortsWithinLimits, Finite, MeasuredRun, NoEndStop, OnPath, Reaches, Seated,
+                       Travels)
 
 #: Seat tolerances of install: panel top from its seat [m], panel angle [rad].
 SEAT_POSITION = scenarios.POSITION_TOLERANCE
 SEAT_ANGLE = scenarios.ANGLE_TOLERANCE
 #: Largest path error of a saturation case [m] (the study's goal, 1.5 mm).
-PATH_ERROR = 1.5e-3
+PATH_ERROR = scenarios.POSITION_TOLERANCE
+#: Largest angle error of a saturation case [rad] (the seat's angle tolerance).
+ANGLE_ERROR = scenarios.ANGLE_TOLERANCE
+#: Where a released stroke must come to rest: between these shares of the distance its stick
+#: asked for (docs/acceptance.md: what our strategies reach, and why).
+TRAVEL_SHARE = (0.1, 1.5)
+#: A released stroke runs this long here [s] (the study's 0.4 s and time to come to rest), and is
+#: at rest when its speed along the path stays below REST_SPEED [m/s or rad/s] over the run's
+#: last REST_WINDOW [s].
+REST_RUN, REST_SPEED, REST_WINDOW = 0.6, 2e-3, 0.1
 #: Invalid plant states the controller must hold still on: (q, qd) [rad, m, rad], [rad/s, m/s, rad/s].
 INVALID_STATES = (
     ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),          # what a master sends before its first exchange
@@ -28,14 +39,17 @@ class RunCase:
     scenario: str
     params: dict[str, Any] = field(default_factory=dict, hash=False)
     study_case: study_cases.StudyCase | None = None
+    #: what its run must meet (wallmo.acceptance.criteria)
+    criteria: tuple = ()
     kind: str = "run"
 
     def run_params(self, bounds: dict[float, dict[str, float]] | None) -> dict[str, Any]:
-        """The scenario parameters; a Lift-up stroke lasts 1.3 times its time-optimal time."""
+        """The scenario parameters (a study case's, changed by ``params``); a Lift-up stroke lasts
+        1.3 times its time-optimal time."""
         if self.study_case is None:
             return dict(self.params)
         b = bounds[self.study_case.payload]["free"] if self.study_case.timed else None
-        return self.study_case.params(b)
+        return self.study_case.params(b, **self.params)
 
 
 @dataclass(frozen=True)
@@ -52,9 +66,23 @@ def _stroke_id(c: study_cases.StudyCase) -> str:
     return f"{c.name}-{c.payload:g}kg"
 
 
+#: What every run must meet.
+EVERY_RUN = (NoEndStop(), Finite(), EffortsWithinLimits())
+
+
+def stroke_criteria(c: study_cases.StudyCase) -> tuple:
+    """A stroke stays on its path and makes the progress its stick asks for: with the stick held
+    (Lift up) the panel rises LIFT_DISTANCE within the run (LIFT_WINDOW times the time-optimal
+    time); with the stick released it comes to rest, near the distance the stick asked for."""
+    progress = ((Reaches(scenarios.LIFT_DISTANCE),) if c.timed
+                else (Travels(*TRAVEL_SHARE), AtRest(REST_SPEED, REST_WINDOW)))
+    return (OnPath(PATH_ERROR, ANGLE_ERROR), *progress, *EVERY_RUN)
+
+
 CASES: list[RunCase | ProbeCase] = (
-    [RunCase("install", "install")]
-    + [RunCase(_stroke_id(c), c.primitive, study_case=c) for c in study_cases.cases()]
+    [RunCase("install", "install", criteria=(Seated(SEAT_POSITION, SEAT_ANGLE), *EVERY_RUN))]
+    + [RunCase(_stroke_id(c), c.primitive, {} if c.timed else {"stop_time": REST_RUN}, c, stroke_criteria(c))
+       for c in study_cases.cases()]
     + [ProbeCase("startup-hold", "startup-hold", "controller")]
     + [ProbeCase(f"bad-inputs-{comp}", "bad-inputs", comp) for comp in ("plant", "controller", "joystick")]
 )
@@ -62,27 +90,14 @@ CASES: list[RunCase | ProbeCase] = (
 QUICK = ("interface", "install", "lift+3-130kg", "startup-hold", "bad-inputs-controller")
 
 
-def run_failures(case: RunCase, result: api.Result) -> list[str]:
-    """The criteria ``result`` misses, one short text each (empty: the case passes)."""
-    out = []
-    s = result.summary
-    if case.scenario == "install":
-        miss, dth = api.target_miss(result, api.targets("install", **case.params))
-        if miss > SEAT_POSITION:
-            out.append(f"panel top {miss * 1e3:.3g} mm from its seat (limit {SEAT_POSITION * 1e3:g} mm)")
-        if dth > SEAT_ANGLE:
-            out.append(f"final panel angle {dth * 1e3:.3g} mrad (limit {SEAT_ANGLE * 1e3:g} mrad)")
-    else:
-        err = s["max_path_error_mm"]
-        if not err <= PATH_ERROR * 1e3:
-            out.append(f"path error {err:.3g} mm (limit {PATH_ERROR * 1e3:g} mm)")
-        stop = api.end_stop_time(result)
-        if stop > 0:
-            out.append(f"{stop:.3g} s at an end stop")
-    nans = api.nan_values(result)
-    if nans:
-        out.append(f"{nans} NaN or infinite values")
-    if not api.efforts_within_limits(result):
-        worst = max(float(abs(result.data[f"tau{i + 1}"]).max() / DEFAULT.tau_max[i]) for i in range(3))
-        out.append(f"drive effort {worst:.3g} x its limit")
-    return out
+def quick(components) -> tuple[str, ...]:
+    """The quick subset for a run with candidates for ``components``: QUICK and the bad-input
+    probe of each candidate (a joystick candidate is probed, not only our controller)."""
+    return QUICK + tuple(f"bad-inputs-{c}" for c in components if f"bad-inputs-{c}" not in QUICK)
+
+
+def run_failures(case: RunCase, result: api.Result, params: dict[str, Any]) -> list[str]:
+    """The criteria ``result`` (a run of ``case`` with scenario parameters ``params``) misses,
+    one short text each (empty: the case passes)."""
+    run = MeasuredRun(scenarios.get(case.scenario, **params), result.data)
+    return [f for criterion in case.criteria for f in criterion.failures(run)]

@@ -85,7 +85,7 @@ class Bench:
         """Failures of a probe of ``component``'s FMU, run in its own process."""
         fmu = self.component_fmu(component)
         try:
-            p = subprocess.run([sys.executable, "-m", "wallmo.acceptance.probe", probe, str(fmu)],
+            p = subprocess.run([sys.executable, "-m", "wallmo.acceptance.probe", probe, component, str(fmu)],
                                capture_output=True, text=True, timeout=PROBE_TIMEOUT)
         except subprocess.TimeoutExpired:
             return [f"{fmu.name}: the probe did not finish in {PROBE_TIMEOUT} s"]

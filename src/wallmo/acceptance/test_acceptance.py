@@ -30,10 +30,10 @@ def test_case(bench, case):
         assert not failures, "; ".join(failures)
         return
     result = None
+    params = case.run_params(bench.bounds)
     try:
-        result = api.run(case.scenario, bench.strategy, bench.master, ssp=bench.ssp, fmus=bench.fmus,
-                         **case.run_params(bench.bounds))
-        failures = run_failures(case, result)
+        result = api.run(case.scenario, bench.strategy, bench.master, ssp=bench.ssp, fmus=bench.fmus, **params)
+        failures = run_failures(case, result, params)
     except api.RunFailed as e:
         result = e.result
         failures = [f"the run failed: {e}"]
