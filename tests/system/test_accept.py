@@ -50,7 +50,7 @@ def test_a_controller_of_its_own_fails_what_it_should(built, candidates, tmp_pat
         "bad-inputs-controller": "failed"}
     assert "at an end stop" in got["lift+3-130kg"].message            # no workspace guard
     assert "(no valid state)" in (tmp_path / "summary.md").read_text()
-    assert "not fmi2Error" in got["bad-inputs-controller"].message
+    assert "fmi2OK and it hands on qd_ref1 = nan" in got["bad-inputs-controller"].message
 
 
 @pytest.mark.parametrize("name", ["missing_input", "wrong_unit"])
