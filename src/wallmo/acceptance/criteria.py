@@ -21,7 +21,7 @@ import numpy as np
 from .. import api
 from ..params import DEFAULT
 from ..primitives import BY_MODE, Pose, Primitive
-from ..scenarios import Scenario
+from ..scenarios import POSITION_TOLERANCE, Scenario
 
 
 def _amount(value: float, unit: str) -> str:
@@ -137,11 +137,11 @@ class Travels:
         share = end / asked
         if share < self.least:
             return [f"no progress: the panel ends {_amount(end, s.unit)} along the path, "
-                    f"{share * 100:.3g}% of the {_amount(asked, s.unit)} the stick asks for (at least "
-                    f"{self.least * 100:g}%)" + _wrong_way(s)]
+                    f"{_percent(share)} of the {_amount(asked, s.unit)} the stick asks for (at least "
+                    f"{_percent(self.least)})" + _wrong_way(s)]
         if share > self.most:
-            return [f"overshoot: the panel ends {_amount(end, s.unit)} along the path, {share * 100:.3g}% "
-                    f"of the {_amount(asked, s.unit)} the stick asks for (at most {self.most * 100:g}%)"]
+            return [f"overshoot: the panel ends {_amount(end, s.unit)} along the path, {_percent(share)} "
+                    f"of the {_amount(asked, s.unit)} the stick asks for (at most {_percent(self.most)})"]
         return []
 
 
@@ -164,8 +164,15 @@ class AtRest:
 
 
 def _wrong_way(s: Stroke) -> str:
-    worst = float(np.min(s.along))
-    return f"; it went {_amount(-worst, s.unit)} the wrong way" if worst < 0 and -worst > abs(np.max(s.along)) else ""
+    """"; it went ... the wrong way" when the panel went further against the stick than with it,
+    and by more than the path's tolerance (less is the arm's sag or ringing, not a direction)."""
+    worst = -float(np.min(s.along))
+    return (f"; it went {_amount(worst, s.unit)} the wrong way"
+            if worst > POSITION_TOLERANCE and worst > float(np.max(s.along)) else "")
+
+
+def _percent(share: float) -> str:
+    return f"{round(share * 100, 1) + 0.0:g}%"       # + 0.0: no "-0%"
 
 
 @dataclass(frozen=True)
