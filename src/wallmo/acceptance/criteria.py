@@ -24,6 +24,14 @@ from ..primitives import BY_MODE, Pose, Primitive
 from ..scenarios import POSITION_TOLERANCE, Scenario
 
 
+def _beyond(value: float, limit: float, text: str, unit: str) -> list[str]:
+    """``text`` with the value in its ``{}`` and the limit, if ``value`` [m or rad] is beyond
+    ``limit`` or NaN (shown in ``unit``: "mm" or "mrad"); else nothing."""
+    if value <= limit:
+        return []
+    return [f"{text.format(f'{value * 1e3:.3g} {unit}')} (limit {limit * 1e3:g} {unit})"]
+
+
 def _amount(value: float, unit: str) -> str:
     """A distance along a path for a message: m as mm, rad as mrad."""
     return f"{value * 1e3:.3g} m{unit}"
@@ -96,13 +104,8 @@ class OnPath:
 
     def failures(self, run: MeasuredRun) -> list[str]:
         s = run.stroke
-        out = []
-        pos, ang = float(np.max(s.position_error)), float(np.max(s.angle_error))
-        if not pos <= self.position:
-            out.append(f"path error {pos * 1e3:.3g} mm (limit {self.position * 1e3:g} mm)")
-        if not ang <= self.angle:
-            out.append(f"angle error {ang * 1e3:.3g} mrad (limit {self.angle * 1e3:g} mrad)")
-        return out
+        return (_beyond(float(np.max(s.position_error)), self.position, "path error {}", "mm")
+                + _beyond(float(np.max(s.angle_error)), self.angle, "angle error {}", "mrad"))
 
 
 @dataclass(frozen=True)
@@ -185,12 +188,8 @@ class Seated:
 
     def failures(self, run: MeasuredRun) -> list[str]:
         miss, dth = api.target_miss(run.data, run.scenario.targets)
-        out = []
-        if not miss <= self.position:
-            out.append(f"panel top {miss * 1e3:.3g} mm from its seat (limit {self.position * 1e3:g} mm)")
-        if not dth <= self.angle:
-            out.append(f"final panel angle {dth * 1e3:.3g} mrad (limit {self.angle * 1e3:g} mrad)")
-        return out
+        return (_beyond(miss, self.position, "panel top {} from its seat", "mm")
+                + _beyond(dth, self.angle, "final panel angle {}", "mrad"))
 
 
 @dataclass(frozen=True)
