@@ -340,11 +340,23 @@ static const char *python_version(void *lib, int *minor, char *text, size_t size
         loaded in the process, and that one is used;
      2. else the CPython DLL that WALLMO_PYTHON_LIBRARY names by its full path (python3XY.dll
         of an installed CPython or of the Windows embeddable package), and only that one;
-     3. (reserved for a CPython runtime bundled in the FMU: not shipped yet; it would be
-        looked for here, under the FMU's root folder, before giving up.)
+     3. else the CPython runtime a portable FMU bundles, in the folder RUNTIME_FOLDER_WIN64
+        beside this DLL (binaries\win64\python: python3XY.dll, python3.dll, its cut-down
+        standard library, python3XY._pth; see wallmo.system.fmu_build.runtime_windows),
+        loaded by its full path.
+
+   Whichever is used, Microsoft's C++ runtime DLLs that pythonfmu's DLL imports (msvcp140.dll,
+   vcruntime140*.dll), which a bare Windows lacks, are loaded first from that folder when the
+   FMU bundles them and the process has none of that name yet.
 
    A CPython the front end starts ignores the host's PYTHONHOME, PYTHONPATH and user site
-   folder (another Python's settings would break it) and has its home in its own folder. */
+   folder (another Python's settings would break it) and has its home in its own folder; the
+   bundled one's python3XY._pth also fixes its sys.path to its own zip and folder. */
+
+/* The bundled runtime's folder beside this DLL (RUNTIME_FOLDER_WIN64 in wallmo.system.fmi_status). */
+#define RUNTIME_FOLDER_WIN64 "python"
+/* Microsoft's C++ runtime, which pythonfmu's DLL imports, in the order they import each other. */
+static const char *const RUNTIME_SUPPORT[] = {"vcruntime140.dll", "vcruntime140_1.dll", "msvcp140.dll"};
 
 /* The CPython DLL loaded in this process, NULL if none. */
 static void *loaded_python(void)
@@ -411,14 +423,79 @@ static char *environment(const wchar_t *name)
     return u;
 }
 
+/* The bundled runtime's folder, root\\binaries\\win64\\RUNTIME_FOLDER_WIN64\\ (malloc'd, with the
+   separator at the end), NULL if memory is short. */
+static char *runtime_folder(const char *root)
+{
+    static const char tail[] = "\\binaries\\win64\\" RUNTIME_FOLDER_WIN64 "\\";
+    char *folder = malloc(strlen(root) + sizeof tail);
+    if (folder) {
+        strcpy(folder, root);
+        strcat(folder, tail);
+    }
+    return folder;
+}
+
+/* Whether the file ``path`` (UTF-8) exists. */
+static int file_exists(const char *path)
+{
+    wchar_t *w = wide(path);
+    DWORD attributes = w ? GetFileAttributesW(w) : INVALID_FILE_ATTRIBUTES;
+    free(w);
+    return attributes != INVALID_FILE_ATTRIBUTES && !(attributes & FILE_ATTRIBUTE_DIRECTORY);
+}
+
+/* The C++ runtime DLLs of RUNTIME_SUPPORT from the bundled runtime's ``folder``, each unless the
+   process has one of that name already (then that one serves pythonfmu's DLL) or the FMU does
+   not bundle it: 0, else -1 with the reason in error. */
+static int load_runtime_support(const char *folder, char *error, size_t size)
+{
+    for (size_t i = 0; i < sizeof RUNTIME_SUPPORT / sizeof RUNTIME_SUPPORT[0]; i++) {
+        char path[4096], why[1200];
+        snprintf(path, sizeof path, "%s%s", folder, RUNTIME_SUPPORT[i]);
+        if (GetModuleHandleA(RUNTIME_SUPPORT[i]) || !file_exists(path))
+            continue;
+        if (!load_full_path(path, why, sizeof why)) {
+            snprintf(error, size, "cannot load the C++ runtime the FMU bundles: %s", why);
+            return -1;
+        }
+    }
+    return 0;
+}
+
+/* The bundled CPython DLL in ``folder`` (python3XY.dll, XY from PYTHON_MINOR_MAX down), NULL if
+   there is none (*why empty) or it cannot be loaded (the reason in why). */
+static void *bundled_python(const char *folder, char *why, size_t size)
+{
+    why[0] = '\0';
+    for (int minor = PYTHON_MINOR_MAX; minor >= PYTHON_MINOR_MIN; minor--) {
+        char path[4096];
+        snprintf(path, sizeof path, "%spython3%d.dll", folder, minor);
+        if (file_exists(path))
+            return open_python(path, why, size);
+    }
+    return NULL;
+}
+
 static int find_python(const char *root, void **python, char *error, size_t size)
 {
     char why[1200];
-    (void)root; /* for the bundled runtime (step 3) */
-    if ((*python = loaded_python()) != NULL)
+    char *folder = runtime_folder(root);
+    if (!folder) {
+        snprintf(error, size, "out of memory");
+        return -1;
+    }
+    if (load_runtime_support(folder, error, size) != 0) {
+        free(folder);
+        return -1;
+    }
+    if ((*python = loaded_python()) != NULL) {
+        free(folder);
         return 0;
+    }
     char *chosen = environment(L"" PYTHON_ENV);
     if (chosen) {
+        free(folder);
         *python = open_python(chosen, why, sizeof why);
         free(chosen);
         if (!*python)
@@ -429,14 +506,20 @@ static int find_python(const char *root, void **python, char *error, size_t size
                      why, PYTHON_MINOR_MIN);
         return *python ? 0 : -1;
     }
-    /* step 3, a CPython runtime bundled in the FMU under root, goes here */
-    snprintf(error, size,
-             "found no CPython 3.%d or newer DLL, which it needs: the host has no Python interpreter "
-             "(no python3XY.dll is loaded) and " PYTHON_ENV " is not set. Set " PYTHON_ENV " to the full "
-             "path of a CPython 3.%d or newer DLL (e.g. " PYTHON_ENV "=C:\\Python312\\python312.dll, or "
-             "python312.dll of the Windows embeddable package)",
-             PYTHON_MINOR_MIN, PYTHON_MINOR_MIN);
-    return -1;
+    *python = bundled_python(folder, why, sizeof why);
+    if (!*python && why[0])
+        snprintf(error, size, "cannot start the CPython runtime the FMU bundles in %s: %s. Set " PYTHON_ENV
+                 " to the full path of another CPython 3.%d or newer DLL", folder, why, PYTHON_MINOR_MIN);
+    else if (!*python)
+        snprintf(error, size,
+                 "found no CPython 3.%d or newer DLL, which it needs: the host has no Python interpreter "
+                 "(no python3XY.dll is loaded), " PYTHON_ENV " is not set and the FMU bundles no CPython "
+                 "runtime (%s has no python3XY.dll). Set " PYTHON_ENV " to the full "
+                 "path of a CPython 3.%d or newer DLL (e.g. " PYTHON_ENV "=C:\\Python312\\python312.dll, or "
+                 "python312.dll of the Windows embeddable package)",
+                 PYTHON_MINOR_MIN, folder, PYTHON_MINOR_MIN);
+    free(folder);
+    return *python ? 0 : -1;
 }
 
 /* Make the process's python3.dll the one beside ``python`` (loaded by its full path unless a

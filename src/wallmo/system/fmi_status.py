@@ -64,13 +64,16 @@ INNER_SUFFIX_WIN64 = "_pythonfmu.dll"
 WINDOWS_CFLAGS = ("-std=c99", "-O2", "-g0", "-s", "-Wall", "-Wextra", "-shared")
 #: zig's target for binaries/win64: x86-64 Windows with zig's mingw-w64 runtime (UCRT).
 WINDOWS_TARGET = "x86_64-windows-gnu"
+#: The folder, beside the Windows front end, of the CPython runtime a portable FMU bundles
+#: (RUNTIME_FOLDER_WIN64 in the C file; see fmu_build.runtime_windows).
+RUNTIME_FOLDER_WIN64 = "python"
 #: Where an FMU records the build's Python shared library (RECORDED_PYTHON in the C file).
 RECORDED_PYTHON = "resources/wallmo_python_library.txt"
 #: Environment variable naming the CPython shared library an FMU uses (PYTHON_ENV in the C file).
 PYTHON_ENV = "WALLMO_PYTHON_LIBRARY"
 #: The names above that the C file defines too (``#define NAME "value"``): compile_library
 #: refuses a front end whose value differs (c_constant_problems).
-SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV")
+SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV", "RUNTIME_FOLDER_WIN64")
 #: zig's target: x86-64 Linux with glibc 2.17 (zig links against its own stubs of that
 #: version, so the binary neither depends on the build machine's glibc nor needs a newer one).
 ZIG_TARGET = "x86_64-linux-gnu.2.17"
