@@ -30,6 +30,14 @@ def built_windows(tmp_path_factory, worker_id) -> dict[str, Path]:
     return fmu_build.build_all(out, sync_sources=False, windows=True)
 
 
+@pytest.fixture(scope="session")
+def built_portable(tmp_path_factory, worker_id) -> dict[str, Path]:
+    """As :func:`built`, a portable build: both front ends and each platform's bundled
+    CPython runtime, no build-machine Python path (``build_all(..., portable=True)``)."""
+    out = shared_folder(tmp_path_factory, worker_id) / "fmu_build_portable"
+    return fmu_build.build_all(out, sync_sources=False, portable=True)
+
+
 def shared_folder(tmp_path_factory, worker_id: str) -> Path:
     """The test run's temporary folder that every xdist worker sees."""
     base = tmp_path_factory.getbasetemp()

@@ -14,7 +14,8 @@
                               due), "never" (a block of garbage never handed out) or "other"
                               (a live state of another instance of the same FMU)
 
-   For each case the host dlopens binaries/linux64/<MODEL_IDENTIFIER>.so (once), makes a new
+   For each case the host dlopens binaries/linux64/<MODEL_IDENTIFIER>.so (on Windows
+   binaries\win64\<MODEL_IDENTIFIER>.dll) (once), makes a new
    instance, brings it into STATE as tests/fmu/test_fmi_states.py does, calls FUNCTION with
    valid arguments, tells the state afterwards by the same three probing calls, and frees the
    instance.  It prints one line per case,
@@ -30,7 +31,12 @@
    Exit status: 0 all cases ran, 1 bad usage or plan, 2 a setup step failed.
 */
 #define _GNU_SOURCE
+#ifdef _WIN32
+#define WIN32_LEAN_AND_MEAN
+#include <windows.h>
+#else
 #include <dlfcn.h>
+#endif
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -38,6 +44,45 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
+
+/* The platform layer: where the FMU's binary is, how it is loaded, and the resource URI.  On
+   Windows (built with zig, run under wine) UNZIP_FOLDER is a Windows path. */
+#ifdef _WIN32
+#define BINARY "%s\\binaries\\win64\\%s.dll"
+static void *lib_open(const char *path) { return LoadLibraryA(path); }
+static void *lib_symbol(void *lib, const char *name)
+{
+    FARPROC f = GetProcAddress((HMODULE)lib, name);
+    void *p;
+    memcpy(&p, &f, sizeof p);
+    return p;
+}
+static void lib_close(void *lib) { FreeLibrary((HMODULE)lib); }
+static const char *lib_error(void)
+{
+    static char text[64];
+    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
+    return text;
+}
+/* file:///C:/folder/resources */
+static void resource_uri(char *uri, size_t size, const char *folder)
+{
+    snprintf(uri, size, "file:///%s/resources", folder);
+    for (char *c = uri; *c; c++)
+        if (*c == '\\')
+            *c = '/';
+}
+#else
+#define BINARY "%s/binaries/linux64/%s.so"
+static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *lib_symbol(void *lib, const char *name) { return dlsym(lib, name); }
+static void lib_close(void *lib) { dlclose(lib); }
+static const char *lib_error(void) { return dlerror(); }
+static void resource_uri(char *uri, size_t size, const char *folder)
+{
+    snprintf(uri, size, "file://%s/resources", folder);
+}
+#endif
 
 #define H 1e-3
 
@@ -70,7 +115,7 @@ static fmi2CallbackFunctions callbacks = {logger, calloc, free, NULL, NULL};
 
 static void *function(const char *name)
 {
-    void *f = dlsym(fmu.lib, name);
+    void *f = lib_symbol(fmu.lib, name);
     if (!f) {
         fprintf(stderr, "%s has no %s\n", fmu.identifier, name);
         exit(1);
@@ -114,7 +159,7 @@ static uint64_t fnv1a(const unsigned char *p, size_t n)
 static void go(Instance *s, const char *state)
 {
     char uri[2200];
-    snprintf(uri, sizeof uri, "file://%s/resources", fmu.folder);
+    resource_uri(uri, sizeof uri, fmu.folder);
     log_prefix = "setup";
     s->c = FN(fmi2Instantiate)("t", fmi2CoSimulation, fmu.guid, uri, &callbacks, fmi2False, fmi2False);
     if (!s->c)
@@ -384,9 +429,9 @@ int main(int argc, char **argv)
         unsigned vr;
         if (sscanf(line, "fmu %2047s %255s %127s", fmu.folder, fmu.identifier, fmu.guid) == 3) {
             char path[2400];
-            snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", fmu.folder, fmu.identifier);
-            if (!(fmu.lib = dlopen(path, RTLD_NOW | RTLD_LOCAL))) {
-                fprintf(stderr, "cannot load %s: %s\n", path, dlerror());
+            snprintf(path, sizeof path, BINARY, fmu.folder, fmu.identifier);
+            if (!(fmu.lib = lib_open(path))) {
+                fprintf(stderr, "cannot load %s: %s\n", path, lib_error());
                 return 2;
             }
         } else if (sscanf(line, "var %255s %u", b, &vr) == 2 && (k = type_index(b)) >= 0) {
@@ -406,6 +451,6 @@ int main(int argc, char **argv)
     }
     fclose(plan);
     if (fmu.lib)
-        dlclose(fmu.lib);
+        lib_close(fmu.lib);
     return 0;
 }

@@ -76,8 +76,14 @@ def test_every_function_in_every_state_natively(built, host, tmp_path, model):
     p = plan(built[model], tmp_path / "fmu", tmp_path / "plan.txt")
     proc = native.run(host, p, cwd=tmp_path)
     assert proc.returncode == 0, (proc.stderr[-3000:], proc.stdout[-3000:])
-    cases = parse(proc.stdout)
-    assert len(cases) == len(STATES) * len(TABLE)
+    problems = table_problems(parse(proc.stdout))
+    assert not problems, "\n".join(problems)
+
+
+def table_problems(cases: list[dict]) -> list[str]:
+    """What in the host's ``cases`` (parse) differs from the table: one line per problem."""
+    if len(cases) != len(STATES) * len(TABLE):
+        return [f"{len(cases)} cases, want {len(STATES) * len(TABLE)}"]
     wrong = []
     for case in cases:
         state, function = case["state"], case["function"]
@@ -94,7 +100,7 @@ def test_every_function_in_every_state_natively(built, host, tmp_path, model):
         limit = WARNING if state != FATAL_STATE else ERROR
         if any(s >= limit for s, m in case["free"]):
             wrong.append(f"{state} {function}: freeing logged {case['free']}")
-    assert not wrong, "\n".join(wrong)
+    return wrong
 
 
 #: The FMU-state functions and the wrong pointers they are given (tests/native/fmi_states_host.c):
@@ -113,13 +119,25 @@ def test_foreign_fmu_state_pointers_are_refused_natively(built, host, tmp_path, 
     fmi2Error with a logged message instead of reading through it, and both instances go on
     working, their own states intact."""
     p = plan(built[model], tmp_path / "fmu", tmp_path / "plan.txt")
-    text = p.read_text().splitlines()
-    head = [line for line in text if not line.startswith("case ")]
-    p.write_text("\n".join(head + [f"misuse {f} {how}" for f, how in MISUSES]) + "\n")
+    misuse_plan(p)
     proc = native.run(host, p, cwd=tmp_path)
     assert proc.returncode == 0, (proc.returncode, proc.stderr[-3000:], proc.stdout[-3000:])
+    problems = misuse_problems(proc.stdout)
+    assert not problems, "\n".join(problems)
+
+
+def misuse_plan(plan_path: Path) -> Path:
+    """The table's ``plan`` made a plan of the MISUSES instead of the cases."""
+    head = [line for line in plan_path.read_text().splitlines() if not line.startswith("case ")]
+    plan_path.write_text("\n".join(head + [f"misuse {f} {how}" for f, how in MISUSES]) + "\n")
+    return plan_path
+
+
+def misuse_problems(stdout: str) -> list[str]:
+    """What in the host's output of a misuse plan differs from a refusal of every MISUSES
+    case with fmi2Error, one logged message and both instances working afterwards."""
     records, current = {}, None
-    for line in proc.stdout.splitlines():
+    for line in stdout.splitlines():
         kind, _, rest = line.partition(" ")
         if kind == "log":
             pending = records.setdefault("pending", [])
@@ -132,9 +150,12 @@ def test_foreign_fmu_state_pointers_are_refused_natively(built, host, tmp_path, 
         elif kind in ("check", "free") and current is not None:
             status, _, message = rest.partition(" ")
             current["after"].append((int(status), message))
-    assert sorted(k for k in records if k != "pending") == sorted(MISUSES)
+    if sorted(k for k in records if k != "pending") != sorted(MISUSES):
+        return [f"cases {sorted(k for k in records if k != 'pending')}, want {sorted(MISUSES)}"]
     wrong = []
     for (function, how), case in records.items():
+        if (function, how) not in MISUSES:
+            continue
         if case["status"] != ERROR:
             wrong.append(f"{function} {how}: status {case['status']}, want {ERROR}")
         said = [m for s, m in case["log"] if s == ERROR and m.startswith(function + ":")]
@@ -145,4 +166,4 @@ def test_foreign_fmu_state_pointers_are_refused_natively(built, host, tmp_path, 
             wrong.append(f"{function} {how}: an instance or its own state broke afterwards: {case['after']}")
         if any(s >= WARNING for s, m in case["after"]):
             wrong.append(f"{function} {how}: messages afterwards {case['after']}")
-    assert not wrong, "\n".join(wrong)
+    return wrong

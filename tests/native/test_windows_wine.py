@@ -33,18 +33,6 @@ REL = 1e-9
 
 
 @pytest.fixture(scope="module")
-def wine(worker_id):
-    """A warm wine for this module's runs, its prefix in the cache folder (made once), one per
-    pytest-xdist worker: a worker's wineserver -k at its end must not stop another's wine."""
-    prefix = winelib.cache_folder() / f"wineprefix-{worker_id}"
-    prefix.parent.mkdir(parents=True, exist_ok=True)
-    w = winelib.Wine(WINE64, prefix)
-    w.start()
-    yield w
-    w.stop()
-
-
-@pytest.fixture(scope="module")
 def python_dll(tmp_path_factory) -> Path:
     """The embeddable CPython's DLL in a copy of its folder without its python311._pth: that
     file alone would make CPython ignore PYTHONHOME and PYTHONPATH, and the front end's own
@@ -53,13 +41,6 @@ def python_dll(tmp_path_factory) -> Path:
     copy = tmp_path_factory.mktemp("embed") / dll.parent.name
     shutil.copytree(dll.parent, copy, ignore=shutil.ignore_patterns("*._pth"))
     return copy / dll.name
-
-
-@pytest.fixture(scope="module")
-def hosts(tmp_path_factory) -> tuple[Path, Path]:
-    """The native host built for Linux and for Windows."""
-    folder = tmp_path_factory.mktemp("hosts")
-    return host.compile_host(folder / "wallmo_host"), winelib.compile_windows_host(folder / "wallmo_host.exe")
 
 
 def read_result(path: Path) -> tuple[list[str], list[list[float]]]:
