@@ -167,3 +167,18 @@ def test_portable_fmu_refuses_a_bad_parameter_under_wine_as_on_linux(built_porta
         assert p.returncode == 2 and refused in p.stderr and text in p.stderr, p.stderr[-3000:]
         assert "fmi2DoStep" not in p.stderr
     assert started_bundled(windows.stderr, tmp_path / "fmu"), windows.stderr[-2000:]
+
+
+def test_wallmo_python_library_wins_over_the_bundled_runtime_under_wine(built_portable, bare_wine, hosts, tmp_path):
+    """WALLMO_PYTHON_LIBRARY names another CPython DLL (the embeddable package's, outside the
+    FMU): the front end starts that one, not the one it bundles, and the result is the same."""
+    _, windows_host = hosts
+    chosen = winelib.embeddable_python()
+    model = "WallMoJoystick"
+    plan = host.alone_plan(model, built_portable[model], tmp_path / "fmu", tmp_path / "plan.txt", logging=True)
+    run = run_windows(bare_wine, windows_host, plan, tmp_path / "windows.csv", cwd=tmp_path,
+                      env={fmi_status.PYTHON_ENV: winelib.windows_path(chosen)})
+    assert run.returncode == 0, (run.returncode, run.stderr[-4000:])
+    assert f"started CPython 3.11.9 ({winelib.windows_path(chosen)})" in run.stderr, run.stderr[-2000:]
+    assert not started_bundled(run.stderr, tmp_path / "fmu")
+    matches_reference(model, tmp_path / "windows.csv")

@@ -1,6 +1,6 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--times] PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -9,7 +9,8 @@
    binaries\win64\<modelIdentifier>.dll in its Windows build), instantiates, sets the parameters,
    initialises, steps, reads the outputs, terminates, frees and dlcloses.  With --repeat N
    it does all that N times and fails unless every repetition gives the same result; with
-   --threads each plan runs in its own thread, all started at once.
+   --threads each plan runs in its own thread, all started at once.  With --times it says how
+   long each FMU's load and fmi2Instantiate took, as "times ID load SECONDS instantiate SECONDS".
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -43,6 +44,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
@@ -73,6 +75,15 @@ static const char *lib_error(void)
 }
 
 static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
+
+/* A monotonic clock, s. */
+static double now(void)
+{
+    LARGE_INTEGER t, f;
+    QueryPerformanceCounter(&t);
+    QueryPerformanceFrequency(&f);
+    return (double)t.QuadPart / (double)f.QuadPart;
+}
 
 /* file:///C:/folder/resources */
 static void resource_uri(char *uri, size_t size, const char *folder)
@@ -105,6 +116,14 @@ static int lib_still_loaded(const char *path)
 static void resource_uri(char *uri, size_t size, const char *folder)
 {
     snprintf(uri, size, "file://%s/resources", folder);
+}
+
+/* A monotonic clock, s. */
+static double now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 #endif
 
@@ -158,6 +177,8 @@ typedef struct {
 } Plan;
 
 static int repeat = 1;
+/* --times: say how long each load and fmi2Instantiate took. */
+static int times = 0;
 
 static void say(const char *format, ...)
 {
@@ -448,12 +469,16 @@ static void run(Plan *p)
     int n = 0;
     for (; n < p->nfmus; n++) {
         Fmu *m = &p->fmus[n];
+        double t0 = now();
         if (!load(p, m))
             break;
         char uri[4200];
         resource_uri(uri, sizeof uri, m->folder);
+        double t1 = now();
         m->c = m->instantiate(m->name, fmi2CoSimulation, m->guid, uri, &callbacks, fmi2False,
                               p->logging ? fmi2True : fmi2False);
+        if (times)
+            say("times %s load %.6f instantiate %.6f", m->name, t1 - t0, now() - t1);
         if (!m->c) {
             say("%s: fmi2Instantiate returned NULL", m->name);
             p->status = 2;
@@ -568,12 +593,14 @@ int main(int argc, char **argv)
             threads = 1;
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc)
             repeat = atoi(argv[++a]);
+        else if (strcmp(argv[a], "--times") == 0)
+            times = 1;
         else
             break;
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--times] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32
