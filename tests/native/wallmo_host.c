@@ -10,7 +10,8 @@
    initialises, steps, reads the outputs, terminates, frees and dlcloses.  With --repeat N
    it does all that N times and fails unless every repetition gives the same result; with
    --threads each plan runs in its own thread, all started at once.  With --times it says how
-   long each FMU's load and fmi2Instantiate took, as "times ID load SECONDS instantiate SECONDS".
+   long each FMU's load and fmi2Instantiate took, as "times ID load S instantiate S cpu S" (wall
+   times, then the process's CPU time during fmi2Instantiate).
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -85,6 +86,16 @@ static double now(void)
     return (double)t.QuadPart / (double)f.QuadPart;
 }
 
+/* This process's CPU time (user and system), s. */
+static double cpu_now(void)
+{
+    FILETIME created, ended, kernel, user;
+    GetProcessTimes(GetCurrentProcess(), &created, &ended, &kernel, &user);
+    ULONGLONG k = ((ULONGLONG)kernel.dwHighDateTime << 32) | kernel.dwLowDateTime;
+    ULONGLONG u = ((ULONGLONG)user.dwHighDateTime << 32) | user.dwLowDateTime;
+    return 1e-7 * (double)(k + u);
+}
+
 /* file:///C:/folder/resources */
 static void resource_uri(char *uri, size_t size, const char *folder)
 {
@@ -123,6 +134,14 @@ static double now(void)
 {
     struct timespec t;
     clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* This process's CPU time (user and system), s. */
+static double cpu_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
     return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 #endif
@@ -474,11 +493,11 @@ static void run(Plan *p)
             break;
         char uri[4200];
         resource_uri(uri, sizeof uri, m->folder);
-        double t1 = now();
+        double t1 = now(), c1 = cpu_now();
         m->c = m->instantiate(m->name, fmi2CoSimulation, m->guid, uri, &callbacks, fmi2False,
                               p->logging ? fmi2True : fmi2False);
         if (times)
-            say("times %s load %.6f instantiate %.6f", m->name, t1 - t0, now() - t1);
+            say("times %s load %.6f instantiate %.6f cpu %.6f", m->name, t1 - t0, now() - t1, cpu_now() - c1);
         if (!m->c) {
             say("%s: fmi2Instantiate returned NULL", m->name);
             p->status = 2;

@@ -38,6 +38,10 @@ from .stdlib_cut import Module, imported_modules
 RUNTIME_DIR = f"binaries/win64/{fmi_status.RUNTIME_FOLDER_WIN64}"
 #: Microsoft's C++ runtime DLLs that pythonfmu's DLL and CPython link, from msvc-runtime.
 MSVC_DLLS = ("msvcp140.dll", "vcruntime140.dll", "vcruntime140_1.dll")
+#: Extension modules the bundle's imports reach but no FMU uses, left out: their DLLs are
+#: OpenSSL's 6 MB, and the modules that import them fall back without them (hashlib to
+#: CPython's built-in hashes; urllib.request, reached through xml.dom, to no https).
+LEFT_OUT = frozenset({"_ssl", "_hashlib"})
 #: Packages CPython imports by computed names, kept whole.
 WHOLE_PACKAGES = ("encodings",)
 #: A fixed timestamp for the cut zip's entries (deterministic bytes).
@@ -108,7 +112,8 @@ def _entries() -> tuple[tuple[str, bytes], ...]:
     library = _library(zip_bytes, {p.name for p in folder.glob("*.pyd")})
     roots = _roots() + [(name, module) for name, (_, module) in library.items()
                         if name.split(".")[0] in WHOLE_PACKAGES]
-    used = imported_modules(roots, lambda name: library[name][1] if name in library else None)
+    used = imported_modules(roots, lambda name: library[name][1] if name in library and name not in LEFT_OUT
+                            else None)
     used |= {name for name, _ in roots if name in library}
     with zipfile.ZipFile(io.BytesIO(zip_bytes)) as z:
         members = {library[n][0]: z.read(library[n][0]) for n in used if library[n][0].endswith(".pyc")}

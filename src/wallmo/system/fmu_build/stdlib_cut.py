@@ -2,18 +2,16 @@
 
 Starting from the bundle's own sources, every import statement (at any depth: in functions,
 on every platform's branch) is followed into the standard library's modules and from there
-on, as far as the library has them.  Two kinds of import are not followed, as no run of the
-bundle executes them or needs what they bring:
-
-* those in an ``if __name__ == "__main__":`` block (a module run as a script: heapq's
-  doctest, which would pull in unittest, asyncio and pydoc);
-* those in a ``try`` body whose handler catches ImportError or ModuleNotFoundError: the
-  library falls back when they are missing (``_hashlib`` to the built-in hashes, ``ssl`` in
-  urllib.request to no https), so they are optional.
-
-Every other import counts, called or not, which over-approximates a run (bytes, never a
-missing module).  Imports by a computed name are invisible here: what CPython itself imports
-that way (the codecs of ``encodings``) the caller adds as roots.
+on, as far as the library has them.  Only the imports in an ``if __name__ == "__main__":``
+block, and in a private top-level function (``_test``) that only that block calls, are not
+followed: no import of the module runs them (heapq's and pickle's doctest there would pull in
+unittest, asyncio and pydoc).  Every other import counts, called or not, which over-approximates
+a run (bytes, never a missing module).  Optional imports (in a ``try`` that catches
+ImportError) count too: the library runs without them, but maybe slowly (uuid without
+``_uuid`` runs ``ipconfig /all`` for every uuid1(), which pythonfmu calls in every
+instantiation); a caller that knows a module is not needed leaves it out of what ``find``
+knows.  Imports by a computed name are invisible here: what CPython itself imports that way
+(the codecs of ``encodings``) the caller adds as roots.
 """
 from __future__ import annotations
 
@@ -30,7 +28,6 @@ class Module(NamedTuple):
 
 #: What the caller's library has: a module's dotted name -> Module, None if it has no such module.
 Finder = Callable[[str], "Module | None"]
-_OPTIONAL = {"ImportError", "ModuleNotFoundError"}
 
 
 def _is_main_block(node: ast.AST) -> bool:
@@ -40,33 +37,36 @@ def _is_main_block(node: ast.AST) -> bool:
             and test.comparators[0].value == "__main__")
 
 
-def _catches_import_error(node: ast.Try) -> bool:
-    for handler in node.handlers:
-        types = handler.type.elts if isinstance(handler.type, ast.Tuple) else [handler.type]
-        if any(isinstance(t, ast.Name) and t.id in _OPTIONAL for t in types):
-            return True
-    return False
+def _main_only_functions(tree: ast.Module) -> set[str]:
+    """Private top-level functions that the module's ``__main__`` block names and nothing else does."""
+    main = [node for node in tree.body if _is_main_block(node)]
+    in_main = {n.id for block in main for n in ast.walk(block) if isinstance(n, ast.Name)}
+    private = {node.name for node in tree.body if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef))
+               and node.name.startswith("_") and node.name in in_main}
+    elsewhere = {n.id for node in tree.body if not _is_main_block(node)
+                 for n in ast.walk(node) if isinstance(n, ast.Name)}
+    return private - elsewhere
 
 
 def imports_of(source: bytes, where: str = "<module>") -> Iterator[tuple[int, str, tuple[str, ...]]]:
     """(level, name, fromlist) of every import in ``source`` that is followed (level 0:
-    absolute; see the module's docstring for the two kinds left out)."""
+    absolute), but for those that only the ``__main__`` block runs."""
+    tree = ast.parse(source, filename=where)
+    skipped = _main_only_functions(tree)
+
     def walk(node: ast.AST) -> Iterator[tuple[int, str, tuple[str, ...]]]:
         if isinstance(node, ast.Import):
             for alias in node.names:
                 yield 0, alias.name, ()
         elif isinstance(node, ast.ImportFrom):
             yield node.level, node.module or "", tuple(a.name for a in node.names)
-        if _is_main_block(node):
-            children = node.orelse
-        elif isinstance(node, (ast.Try, getattr(ast, "TryStar", ast.Try))) and _catches_import_error(node):
-            children = [*node.handlers, *node.orelse, *node.finalbody]
-        else:
-            children = ast.iter_child_nodes(node)
+        children = node.orelse if _is_main_block(node) else ast.iter_child_nodes(node)
         for child in children:
             yield from walk(child)
 
-    yield from walk(ast.parse(source, filename=where))
+    for node in tree.body:
+        if not (isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.name in skipped):
+            yield from walk(node)
 
 
 def _absolute(level: int, name: str, importer: str, is_package: bool) -> str | None:
