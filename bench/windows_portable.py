@@ -21,7 +21,6 @@ import zipfile
 from pathlib import Path
 
 from tests.native import host, wine as winelib
-from tests.native.test_windows_portable import WINDOWS_AS_SHIPPED
 from wallmo.system import fmi_status, fmu_build
 from wallmo.system.fmu_build.runtime_windows import RUNTIME_DIR
 
@@ -54,7 +53,7 @@ def wine_times(wine, exe: Path, plan: Path, folder: Path, runs: int) -> dict[str
     out: dict[str, list[tuple[float, float]]] = {}
     for _ in range(runs):
         p = wine.run(winelib.windows_path(exe), "--times", winelib.windows_path(wplan),
-                     winelib.windows_path(folder / "out.csv"), cwd=folder, env=WINDOWS_AS_SHIPPED)
+                     winelib.windows_path(folder / "out.csv"), cwd=folder, env=winelib.WINDOWS_AS_SHIPPED)
         if p.returncode != 0:
             raise RuntimeError(p.stderr[-3000:])
         for name, load, inst in _TIMES.findall(p.stderr):

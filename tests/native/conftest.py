@@ -12,8 +12,8 @@ from tests.native import host, wine as winelib
 def wine(worker_id):
     """A warm wine for the test run, its prefix in the cache folder (made once), one per
     pytest-xdist worker: a worker's wineserver -k at its end must not stop another's wine.
-    One per session, not per module: a wineserver started while the last one of the same
-    prefix is still stopping serves the next run with no output at all."""
+    One per session, not per module: with one per module, a run of the second module once gave
+    no output at all, right after the first module had stopped the prefix's wineserver."""
     prefix = winelib.cache_folder() / f"wineprefix-{worker_id}"
     prefix.parent.mkdir(parents=True, exist_ok=True)
     w = winelib.Wine(winelib.wine(), prefix)

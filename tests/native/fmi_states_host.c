@@ -45,44 +45,7 @@
 
 #include "fmi2Functions.h"
 
-/* The platform layer: where the FMU's binary is, how it is loaded, and the resource URI.  On
-   Windows (built with zig, run under wine) UNZIP_FOLDER is a Windows path. */
-#ifdef _WIN32
-#define BINARY "%s\\binaries\\win64\\%s.dll"
-static void *lib_open(const char *path) { return LoadLibraryA(path); }
-static void *lib_symbol(void *lib, const char *name)
-{
-    FARPROC f = GetProcAddress((HMODULE)lib, name);
-    void *p;
-    memcpy(&p, &f, sizeof p);
-    return p;
-}
-static void lib_close(void *lib) { FreeLibrary((HMODULE)lib); }
-static const char *lib_error(void)
-{
-    static char text[64];
-    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
-    return text;
-}
-/* file:///C:/folder/resources */
-static void resource_uri(char *uri, size_t size, const char *folder)
-{
-    snprintf(uri, size, "file:///%s/resources", folder);
-    for (char *c = uri; *c; c++)
-        if (*c == '\\')
-            *c = '/';
-}
-#else
-#define BINARY "%s/binaries/linux64/%s.so"
-static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-static void *lib_symbol(void *lib, const char *name) { return dlsym(lib, name); }
-static void lib_close(void *lib) { dlclose(lib); }
-static const char *lib_error(void) { return dlerror(); }
-static void resource_uri(char *uri, size_t size, const char *folder)
-{
-    snprintf(uri, size, "file://%s/resources", folder);
-}
-#endif
+#include "host_platform.h"
 
 #define H 1e-3
 

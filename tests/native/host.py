@@ -19,13 +19,20 @@ from wallmo.system import fmi_status, reference
 from wallmo.system.run import SOURCES, parameter_values
 
 SOURCE = Path(__file__).with_name("wallmo_host.c")
+#: The hosts' platform layer, which each host includes.
+PLATFORM_HEADER = Path(__file__).with_name("host_platform.h")
 TYPES = {"Real": "R", "Integer": "I", "Boolean": "B"}
+
+
+def headers() -> dict[str, bytes]:
+    """The headers a host's source includes beside it (compile_c's ``headers``)."""
+    return {PLATFORM_HEADER.name: PLATFORM_HEADER.read_bytes()}
 
 
 def compile_host(dest: Path) -> Path:
     """The host compiled with the compiler the build uses (fmi_status.compiler)."""
     return fmi_status.compile_c(SOURCE, dest, flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-pthread"),
-                                libs=("-ldl", "-lpthread", "-lm"))
+                                libs=("-ldl", "-lpthread", "-lm"), headers=headers())
 
 
 def unzip(archive: Path, folder: Path) -> Path:

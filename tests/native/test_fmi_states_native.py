@@ -29,7 +29,8 @@ STATE_OF = {w: s for s, w in WORDS.items()}
 def host(tmp_path_factory) -> Path:
     """The host compiled with the build's C compiler (it links no Python)."""
     return fmi_status.compile_c(SOURCE, tmp_path_factory.mktemp("native") / "fmi_states_host",
-                                flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"), libs=("-ldl",))
+                                flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"), libs=("-ldl",),
+                                headers=native.headers())
 
 
 def plan(fmu: Path, folder: Path, path: Path) -> Path:

@@ -3,9 +3,9 @@
 The native hosts (tests/native/wallmo_host.c, fmi_states_host.c) are cross-compiled for Windows
 with zig and run the portable FMUs (``build_all(..., portable=True)``) under wine with nothing
 but wine's own variables: no WALLMO_PYTHON_LIBRARY, no Python in the wine prefix, and wine's
-built-in C++ runtime switched off (WINDOWS_AS_SHIPPED), so the front end must start the CPython
-runtime in binaries/win64/python and load Microsoft's C++ runtime from there, as on a bare
-Windows 10.  Results must agree with Linux within 1e-9 relative (wine's C library computes
+built-in C++ runtime switched off (wine.py's WINDOWS_AS_SHIPPED), so the front end must start
+the CPython runtime in binaries/win64/python and load Microsoft's C++ runtime from there, as on
+a bare Windows 10.  Results must agree with Linux within 1e-9 relative (wine's C library computes
 some functions differently from glibc).  Long tests: zig's first Windows compile takes minutes.
 """
 from __future__ import annotations
@@ -26,20 +26,10 @@ from wallmo.system import fmi_status, fmu_build
 from wallmo.system.fmu_build.runtime_windows import RUNTIME_DIR
 from wallmo.system.run import run_fmpy
 
-WINE64 = winelib.wine()
-pytestmark = [
-    pytest.mark.long,
-    pytest.mark.skipif(WINE64 is None, reason="wine is not installed (apt-get install -y "
-                       "--no-install-recommends wine64): the Windows FMUs cannot be run"),
-    pytest.mark.skipif(fmi_status.windows_compiler() is None,
-                       reason="no zig (ziglang package) to build the Windows front end and hosts"),
-]
+pytestmark = winelib.marks()
 MODELS = tuple(fmu_build.SLAVES)
 #: Relative agreement of a wine run and a Linux one (wine's libm is not glibc's).
 REL = 1e-9
-#: wine's own msvcp140 and vcruntime140 off ("n": only a real Windows DLL may load): a bare
-#: Windows 10 has neither, so the FMU must bring Microsoft's.
-WINDOWS_AS_SHIPPED = {"WINEDLLOVERRIDES": "msvcp140,vcruntime140,vcruntime140_1=n"}
 
 
 @pytest.fixture(scope="module")
@@ -55,15 +45,15 @@ def states_host(tmp_path_factory) -> Path:
     """tests/native/fmi_states_host.c built for Windows."""
     return fmi_status.compile_c(STATES_SOURCE, tmp_path_factory.mktemp("states") / "fmi_states_host.exe",
                                 flags=("-std=c99", "-O2", "-s", "-Wall", "-Wextra", "-Werror"), libs=(),
-                                cc=fmi_status.windows_compiler())
+                                headers=host.headers(), cc=fmi_status.windows_compiler())
 
 
 def run_windows(wine, program: Path, plan: Path, *outputs: Path, cwd: Path, env: dict[str, str] | None = None):
     """``program`` (a Windows host) on ``plan`` (Linux paths, made Windows paths) under wine,
-    as shipped (WINDOWS_AS_SHIPPED) plus ``env``."""
+    as shipped (wine.py's WINDOWS_AS_SHIPPED) plus ``env``."""
     wplan = winelib.windows_plan(plan, plan.with_suffix(".windows.txt"))
-    return wine.run(winelib.windows_path(program), winelib.windows_path(wplan),
-                    *map(winelib.windows_path, outputs), cwd=cwd, env={**WINDOWS_AS_SHIPPED, **(env or {})})
+    return wine.run(winelib.windows_path(program), winelib.windows_path(wplan), *map(winelib.windows_path, outputs),
+                    cwd=cwd, env={**winelib.WINDOWS_AS_SHIPPED, **(env or {})})
 
 
 def started_bundled(stderr: str, folder: Path) -> bool:

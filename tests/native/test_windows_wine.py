@@ -18,16 +18,7 @@ import pytest
 from tests.native import host, wine as winelib
 from wallmo.system import fmi_status
 
-WINE64 = winelib.wine()
-pytestmark = [
-    # zig's first Windows compile in a new environment takes 4-7 minutes (it builds its mingw
-    # runtime): the Windows FMUs are tested by hand and by `-m long`, not in the default suite
-    pytest.mark.long,
-    pytest.mark.skipif(WINE64 is None, reason="wine is not installed (apt-get install -y "
-                       "--no-install-recommends wine64): the Windows front end cannot be run"),
-    pytest.mark.skipif(fmi_status.windows_compiler() is None,
-                       reason="no zig (ziglang package) to build the Windows front end and host"),
-]
+pytestmark = winelib.marks()
 #: Relative agreement of the wine and the Linux run (wine's libm is not glibc's).
 REL = 1e-9
 

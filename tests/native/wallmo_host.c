@@ -49,31 +49,12 @@
 
 #include "fmi2Functions.h"
 
-/* The platform layer: where an FMU's binary is, how it is loaded, and the resource URI.  On
-   Windows (built with zig, run natively or under wine) UNZIP_FOLDER is a Windows path and
-   --threads is not available. */
+#include "host_platform.h"
+
+/* The rest of the platform layer (host_platform.h has the loading and the resource URI): on
+   Windows --threads is not available. */
 #ifdef _WIN32
-#define BINARY "%s\\binaries\\win64\\%s.dll"
 typedef int Thread; /* no threads */
-
-static void *lib_open(const char *path) { return LoadLibraryA(path); }
-
-static void *lib_symbol(void *lib, const char *name)
-{
-    FARPROC f = GetProcAddress((HMODULE)lib, name);
-    void *p;
-    memcpy(&p, &f, sizeof p);
-    return p;
-}
-
-static int lib_close(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : -1; }
-
-static const char *lib_error(void)
-{
-    static char text[64];
-    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
-    return text;
-}
 
 static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
 
@@ -95,26 +76,8 @@ static double cpu_now(void)
     ULONGLONG u = ((ULONGLONG)user.dwHighDateTime << 32) | user.dwLowDateTime;
     return 1e-7 * (double)(k + u);
 }
-
-/* file:///C:/folder/resources */
-static void resource_uri(char *uri, size_t size, const char *folder)
-{
-    snprintf(uri, size, "file:///%s/resources", folder);
-    for (char *c = uri; *c; c++)
-        if (*c == '\\')
-            *c = '/';
-}
 #else
-#define BINARY "%s/binaries/linux64/%s.so"
 typedef pthread_t Thread;
-
-static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-
-static void *lib_symbol(void *lib, const char *name) { return dlsym(lib, name); }
-
-static int lib_close(void *lib) { return dlclose(lib); }
-
-static const char *lib_error(void) { return dlerror(); }
 
 static int lib_still_loaded(const char *path)
 {
@@ -122,11 +85,6 @@ static int lib_still_loaded(const char *path)
     if (still)
         dlclose(still);
     return still != NULL;
-}
-
-static void resource_uri(char *uri, size_t size, const char *folder)
-{
-    snprintf(uri, size, "file://%s/resources", folder);
 }
 
 /* A monotonic clock, s. */

@@ -16,11 +16,28 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import pytest
+
+from tests.native import host
 from wallmo.system import fmi_status
 from wallmo.system.fmu_build.python_embed import EMBED_DLL, cache_folder, embeddable_python  # noqa: F401
 
 WINE_CANDIDATES = ("wine64", "/usr/lib/wine/wine64")
-HOST_SOURCE = Path(__file__).with_name("wallmo_host.c")
+#: wine's own msvcp140 and vcruntime140 off ("n": only a real Windows DLL may load): a bare
+#: Windows 10 has neither, so an FMU must bring Microsoft's.
+WINDOWS_AS_SHIPPED = {"WINEDLLOVERRIDES": "msvcp140,vcruntime140,vcruntime140_1=n"}
+
+
+def marks() -> list:
+    """The marks of a module of Windows tests under wine: long (zig's first Windows compile in
+    a new environment takes 4-7 minutes, as it builds its mingw runtime: the Windows FMUs are
+    tested by hand and by `-m long`, not in the default suite), and skipped, with the reason,
+    without wine or zig."""
+    return [pytest.mark.long,
+            pytest.mark.skipif(wine() is None, reason="wine is not installed (apt-get install -y "
+                               "--no-install-recommends wine64): the Windows binaries cannot be run"),
+            pytest.mark.skipif(fmi_status.windows_compiler() is None,
+                               reason="no zig (ziglang package) to build the Windows front end and hosts")]
 
 
 def wine() -> str | None:
@@ -59,8 +76,8 @@ def compile_windows_host(dest: Path) -> Path:
     """tests/native/wallmo_host.c compiled for Windows with zig (its platform layer's _WIN32 side)."""
     cc = fmi_status.windows_compiler()
     assert cc is not None
-    return fmi_status.compile_c(HOST_SOURCE, dest, flags=("-std=c99", "-O2", "-s", "-Wall", "-Wextra"), libs=(),
-                                cc=cc)
+    return fmi_status.compile_c(host.SOURCE, dest, flags=("-std=c99", "-O2", "-s", "-Wall", "-Wextra"), libs=(),
+                                headers=host.headers(), cc=cc)
 
 
 class Wine:
@@ -86,9 +103,17 @@ class Wine:
     def run(self, *args: str, cwd: Path, env: dict[str, str] | None = None,
             timeout: float = 600) -> subprocess.CompletedProcess:
         """``wine64 args...`` with pipes for stdin, stdout and stderr, only wine's variables
-        and ``env`` in its environment."""
-        return subprocess.run([self.wine64, *args], cwd=cwd, env={**self.env, **(env or {})}, input="",
-                              capture_output=True, text=True, timeout=timeout)
+        and ``env`` in its environment.
+
+        A run that prints nothing at all on either stream is made once more: every program
+        the tests run under wine prints something, and on this loaded machine wine twice
+        (of some hundred runs) lost a whole run's output, with exit status 0 once and 1 once."""
+        for _ in range(2):
+            proc = subprocess.run([self.wine64, *args], cwd=cwd, env={**self.env, **(env or {})}, input="",
+                                  capture_output=True, text=True, timeout=timeout)
+            if proc.stdout or proc.stderr:
+                break
+        return proc
 
     def stop(self) -> None:
         subprocess.run([self.server, "-k"], env=self.env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,

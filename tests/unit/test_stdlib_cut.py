@@ -8,14 +8,16 @@ LIBRARY = {
     "os": b"import ntpath\nimport posixpath\n",
     "ntpath": b"", "posixpath": b"",
     "json": b"from .decoder import JSONDecoder\n",
-    "json.decoder": b"import re\ntry:\n    from _json import scanstring\nexcept ImportError:\n    scanstring = None\n",
+    "json.decoder": (b"import re\n"
+                     b"try:\n    from _json import scanstring\nexcept ImportError:\n    scanstring = None\n"),
     "re": b"def compile():\n    import functools\n",
     "functools": b"",
     "_json": None,
     "heapq": b"def _test():\n    import doctest\nif __name__ == '__main__':\n    import unittest\n    _test()\n",
     "doctest": b"import pdb\n", "pdb": b"", "unittest": b"",
     "xml": b"", "xml.dom": b"", "xml.dom.minidom": b"import copy\n", "copy": b"",
-    "pickle": b"def _test():\n    import doctest\ndef dumps():\n    return _test\nif __name__ == '__main__':\n    _test()\n",
+    "pickle": (b"def _test():\n    import doctest\ndef dumps():\n    return _test\n"
+               b"if __name__ == '__main__':\n    _test()\n"),
 }
 PACKAGES = {"json", "xml", "xml.dom"}
 

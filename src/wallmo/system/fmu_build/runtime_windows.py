@@ -26,8 +26,6 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
-import pythonfmu
-
 from .. import fmi_status
 from .bundle import core_files, digest, module_name
 from .python_embed import EMBED_DLL, EMBED_RELEASE, MSVC_RUNTIME, embeddable_python, msvc_runtime
@@ -81,6 +79,8 @@ def _library(zip_bytes: bytes, extensions: set[str]) -> dict[str, tuple[str, Mod
 
 def _roots() -> list[tuple[str, Module]]:
     """The bundle's own modules: slaves, their helpers, the core, pythonfmu."""
+    import pythonfmu        # here, not at the top: only a portable build needs it
+
     roots = [(path.stem, Module(path.read_bytes(), False)) for path in (*SLAVES.values(), SUPPORT)]
     for rel, data in core_files():
         name = ".".join(filter(None, ["_wallmo_core", module_name(rel)]))
