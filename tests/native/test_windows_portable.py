@@ -172,3 +172,23 @@ def test_wallmo_python_library_wins_over_the_bundled_runtime_under_wine(built_po
     assert f"started CPython 3.11.9 ({winelib.windows_path(chosen)})" in run.stderr, run.stderr[-2000:]
     assert not started_bundled(run.stderr, tmp_path / "fmu")
     matches_reference(model, tmp_path / "windows.csv")
+
+
+def test_a_host_that_runs_its_own_cpython_keeps_it_under_wine(built_portable, bare_wine, hosts, tmp_path):
+    """A host that embeds a CPython of its own (here the embeddable package's, outside the FMU)
+    and has started it: the FMU runs in that interpreter, loads no second one, and gives its
+    reference result."""
+    _, windows_host = hosts
+    own = winelib.embeddable_python()
+    model = "WallMoJoystick"
+    plan = host.alone_plan(model, built_portable[model], tmp_path / "fmu", tmp_path / "plan.txt", logging=True)
+    wplan = winelib.windows_plan(plan, plan.with_suffix(".windows.txt"))
+    run = bare_wine.run(winelib.windows_path(windows_host), "--python", winelib.windows_path(own),
+                        winelib.windows_path(wplan), winelib.windows_path(tmp_path / "windows.csv"), cwd=tmp_path,
+                        env=winelib.WINDOWS_AS_SHIPPED)
+    assert run.returncode == 0, (run.returncode, run.stderr[-4000:])
+    assert "host started CPython 3.11.9" in run.stderr, run.stderr[-2000:]
+    assert f"running in the CPython 3.11.9 already started in this process ({winelib.windows_path(own)})" \
+        in run.stderr, run.stderr[-2000:]
+    assert "started CPython 3.11.9 (" not in run.stderr.replace("host started CPython", "")
+    matches_reference(model, tmp_path / "windows.csv")

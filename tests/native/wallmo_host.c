@@ -1,6 +1,6 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] [--times] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -11,7 +11,9 @@
    it does all that N times and fails unless every repetition gives the same result; with
    --threads each plan runs in its own thread, all started at once.  With --times it says how
    long each FMU's load and fmi2Instantiate took, as "times ID load S instantiate S cpu S" (wall
-   times, then the process's CPU time during fmi2Instantiate).
+   times, then the process's CPU time during fmi2Instantiate).  With --python it first loads the
+   CPython shared library LIBRARY and starts its interpreter, as a program that embeds Python
+   does, and says "host started CPython VERSION".
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -58,6 +60,9 @@ typedef int Thread; /* no threads */
 
 static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
 
+/* A CPython shared library for --python, its own DLLs (vcruntime140.dll) looked for beside it. */
+static void *python_open(const char *path) { return LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH); }
+
 /* A monotonic clock, s. */
 static double now(void)
 {
@@ -78,6 +83,8 @@ static double cpu_now(void)
 }
 #else
 typedef pthread_t Thread;
+
+static void *python_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_GLOBAL); }
 
 static int lib_still_loaded(const char *path)
 {
@@ -562,9 +569,35 @@ static void *job(void *arg)
     return NULL;
 }
 
+/* --python: load the CPython at path and start it as an embedding program does (no signal
+   handlers, the GIL released for the FMUs); 0, else -1 having said why. */
+static int start_host_python(const char *path)
+{
+    void *lib = python_open(path);
+    if (!lib) {
+        say("cannot load %s: %s", path, lib_error());
+        return -1;
+    }
+    void (*initialize)(int) = (void (*)(int))lib_symbol(lib, "Py_InitializeEx");
+    void *(*save_thread)(void) = (void *(*)(void))lib_symbol(lib, "PyEval_SaveThread");
+    const char *(*version)(void) = (const char *(*)(void))lib_symbol(lib, "Py_GetVersion");
+    if (!initialize || !save_thread || !version) {
+        say("%s is not a CPython shared library", path);
+        return -1;
+    }
+    initialize(0);
+    save_thread();
+    char v[32];
+    snprintf(v, sizeof v, "%s", version());
+    v[strcspn(v, " ")] = '\0';
+    say("host started CPython %s", v);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     int threads = 0, a = 1;
+    const char *python = NULL;
     for (; a < argc && strncmp(argv[a], "--", 2) == 0; a++) {
         if (strcmp(argv[a], "--threads") == 0)
             threads = 1;
@@ -572,12 +605,14 @@ int main(int argc, char **argv)
             repeat = atoi(argv[++a]);
         else if (strcmp(argv[a], "--times") == 0)
             times = 1;
+        else if (strcmp(argv[a], "--python") == 0 && a + 1 < argc)
+            python = argv[++a];
         else
             break;
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] [--times] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32
@@ -586,6 +621,8 @@ int main(int argc, char **argv)
         return 1;
     }
 #endif
+    if (python && start_host_python(python) != 0)
+        return 2;
     Plan *plans = calloc((size_t)nplans, sizeof *plans);
     Thread *ids = calloc((size_t)nplans, sizeof *ids);
     if (!plans || !ids)
