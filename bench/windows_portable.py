@@ -6,9 +6,10 @@ Builds the portable FMUs (``fmu_build.build_all(out, portable=True)``) and print
 the FMU's size and the compressed size of each part of its binaries/win64; then, from the
 Windows native host (tests/native/wallmo_host.c cross-compiled) under wine as the tests run it
 (no Windows Python, wine's C++ runtime off), the time of LoadLibrary of the front end and of
-fmi2Instantiate, which starts the bundled CPython (median of ``--runs`` fresh processes, each
-FMU alone; and the second and third FMU of the coupled SSP, which find that CPython running);
-and the time of one warm zig compile of the Windows front end.  Needs wine and zig.
+fmi2Instantiate, which starts the bundled CPython, with the process's CPU time in it (median
+of ``--runs`` fresh processes, each FMU alone; and the second and third FMU of the coupled SSP,
+which find that CPython running); and the time of one warm zig compile of the Windows front
+end.  Needs wine and zig.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from tests.native import host, wine as winelib
 from wallmo.system import fmi_status, fmu_build
 from wallmo.system.fmu_build.runtime_windows import RUNTIME_DIR
 
-_TIMES = re.compile(r"^times (\S+) load ([\d.]+) instantiate ([\d.]+)$", re.M)
+_TIMES = re.compile(r"^times (\S+) load ([\d.]+) instantiate ([\d.]+) cpu ([\d.]+)$", re.M)
 
 
 def sizes(fmu: Path) -> list[tuple[str, int, int]]:
@@ -47,18 +48,25 @@ def sizes(fmu: Path) -> list[tuple[str, int, int]]:
     return sorted(((k, a, b) for k, (a, b) in parts.items()), key=lambda r: -r[2])
 
 
-def wine_times(wine, exe: Path, plan: Path, folder: Path, runs: int) -> dict[str, list[tuple[float, float]]]:
-    """FMU id -> (load, instantiate) seconds of each of ``runs`` fresh host processes."""
+def wine_times(wine, exe: Path, plan: Path, folder: Path, runs: int) -> dict[str, list[tuple[float, ...]]]:
+    """FMU id -> (load, instantiate, the process's CPU time in fmi2Instantiate) seconds of each
+    of ``runs`` fresh host processes."""
     wplan = winelib.windows_plan(plan, plan.with_suffix(".windows.txt"))
-    out: dict[str, list[tuple[float, float]]] = {}
+    out: dict[str, list[tuple[float, ...]]] = {}
     for _ in range(runs):
         p = wine.run(winelib.windows_path(exe), "--times", winelib.windows_path(wplan),
                      winelib.windows_path(folder / "out.csv"), cwd=folder, env=winelib.WINDOWS_AS_SHIPPED)
         if p.returncode != 0:
             raise RuntimeError(p.stderr[-3000:])
-        for name, load, inst in _TIMES.findall(p.stderr):
-            out.setdefault(name, []).append((float(load), float(inst)))
+        for name, *seconds in _TIMES.findall(p.stderr):
+            out.setdefault(name, []).append(tuple(map(float, seconds)))
     return out
+
+
+def _line(got: list[tuple[float, ...]]) -> str:
+    load, inst, cpu = (statistics.median(r[i] for r in got) for i in range(3))
+    return (f"load {load:.3f}, fmi2Instantiate {inst:.3f} (range {min(r[1] for r in got):.3f} to "
+            f"{max(r[1] for r in got):.3f}), its CPU time {cpu:.2f}")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -80,16 +88,14 @@ def main(argv: list[str] | None = None) -> None:
         wine = winelib.Wine(wine64, winelib.cache_folder() / "wineprefix-bench")
         wine.start()
         try:
-            print(f"under wine, median of {args.runs} fresh processes [s]:")
+            print(f"under wine, median of {args.runs} fresh processes [s] (wall time; fmi2Instantiate's CPU time):")
             for model in fmu_build.SLAVES:
                 plan = host.alone_plan(model, built[model], tmp / model, tmp / f"{model}.plan", steps=1)
                 (got,) = wine_times(wine, exe, plan, tmp, args.runs).values()
-                print(f"  {model} alone: load {statistics.median(a for a, _ in got):.3f}, "
-                      f"fmi2Instantiate (starts the bundled CPython) {statistics.median(b for _, b in got):.3f}")
+                print(f"  {model} alone: {_line(got)} (starts the bundled CPython)")
             plan = host.ssp_plan(built["ssp"], "install", "nominal", tmp, tmp / "ssp.plan", n=1)
             for name, got in wine_times(wine, exe, plan, tmp, args.runs).items():
-                print(f"  {name} in the SSP: load {statistics.median(a for a, _ in got):.3f}, "
-                      f"fmi2Instantiate {statistics.median(b for _, b in got):.3f}")
+                print(f"  {name} in the SSP: {_line(got)}")
         finally:
             wine.stop()
     md = zipfile.ZipFile(built["WallMoPlant"]).read("modelDescription.xml")

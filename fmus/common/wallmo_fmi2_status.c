@@ -423,7 +423,7 @@ static char *environment(const wchar_t *name)
     return u;
 }
 
-/* The bundled runtime's folder, root\\binaries\\win64\\RUNTIME_FOLDER_WIN64\\ (malloc'd, with the
+/* The bundled runtime's folder, root\binaries\win64\RUNTIME_FOLDER_WIN64\ (malloc'd, with the
    separator at the end), NULL if memory is short. */
 static char *runtime_folder(const char *root)
 {
