@@ -6,7 +6,9 @@
 * :mod:`.loaders`: the slaves and the bundled core imported in the build's process.
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
 * :mod:`.ssd`: ssp/ generated from the slaves and the scenarios; the SSP archive packed.
-* :mod:`.runtime`: the CPython runtime a portable FMU carries.
+* :mod:`.runtime`: the CPython runtime a portable FMU carries; :mod:`.stdlib_cut` finds the
+  standard library modules the bundle imports, :mod:`.python_embed` downloads and caches the
+  Windows embeddable CPython and Microsoft's C++ runtime.
 * :mod:`.incremental`: build_fmu and build_all, deterministic and incremental.
 
 The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp`.
