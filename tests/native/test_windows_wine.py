@@ -18,30 +18,9 @@ import pytest
 from tests.native import host, wine as winelib
 from wallmo.system import fmi_status
 
-WINE64 = winelib.wine()
-pytestmark = [
-    # zig's first Windows compile in a new environment takes 4-7 minutes (it builds its mingw
-    # runtime): the Windows FMUs are tested by hand and by `-m long`, not in the default suite
-    pytest.mark.long,
-    pytest.mark.skipif(WINE64 is None, reason="wine is not installed (apt-get install -y "
-                       "--no-install-recommends wine64): the Windows front end cannot be run"),
-    pytest.mark.skipif(fmi_status.windows_compiler() is None,
-                       reason="no zig (ziglang package) to build the Windows front end and host"),
-]
+pytestmark = winelib.marks()
 #: Relative agreement of the wine and the Linux run (wine's libm is not glibc's).
 REL = 1e-9
-
-
-@pytest.fixture(scope="module")
-def wine(worker_id):
-    """A warm wine for this module's runs, its prefix in the cache folder (made once), one per
-    pytest-xdist worker: a worker's wineserver -k at its end must not stop another's wine."""
-    prefix = winelib.cache_folder() / f"wineprefix-{worker_id}"
-    prefix.parent.mkdir(parents=True, exist_ok=True)
-    w = winelib.Wine(WINE64, prefix)
-    w.start()
-    yield w
-    w.stop()
 
 
 @pytest.fixture(scope="module")
@@ -53,13 +32,6 @@ def python_dll(tmp_path_factory) -> Path:
     copy = tmp_path_factory.mktemp("embed") / dll.parent.name
     shutil.copytree(dll.parent, copy, ignore=shutil.ignore_patterns("*._pth"))
     return copy / dll.name
-
-
-@pytest.fixture(scope="module")
-def hosts(tmp_path_factory) -> tuple[Path, Path]:
-    """The native host built for Linux and for Windows."""
-    folder = tmp_path_factory.mktemp("hosts")
-    return host.compile_host(folder / "wallmo_host"), winelib.compile_windows_host(folder / "wallmo_host.exe")
 
 
 def read_result(path: Path) -> tuple[list[str], list[list[float]]]:

@@ -1,6 +1,6 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -9,7 +9,11 @@
    binaries\win64\<modelIdentifier>.dll in its Windows build), instantiates, sets the parameters,
    initialises, steps, reads the outputs, terminates, frees and dlcloses.  With --repeat N
    it does all that N times and fails unless every repetition gives the same result; with
-   --threads each plan runs in its own thread, all started at once.
+   --threads each plan runs in its own thread, all started at once.  With --times it says how
+   long each FMU's load and fmi2Instantiate took, as "times ID load S instantiate S cpu S" (wall
+   times, then the process's CPU time during fmi2Instantiate).  With --python it first loads the
+   CPython shared library LIBRARY and starts its interpreter, as a program that embeds Python
+   does, and says "host started CPython VERSION".
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -43,56 +47,44 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "fmi2Functions.h"
 
-/* The platform layer: where an FMU's binary is, how it is loaded, and the resource URI.  On
-   Windows (built with zig, run natively or under wine) UNZIP_FOLDER is a Windows path and
-   --threads is not available. */
+#include "host_platform.h"
+
+/* The rest of the platform layer (host_platform.h has the loading and the resource URI): on
+   Windows --threads is not available. */
 #ifdef _WIN32
-#define BINARY "%s\\binaries\\win64\\%s.dll"
 typedef int Thread; /* no threads */
-
-static void *lib_open(const char *path) { return LoadLibraryA(path); }
-
-static void *lib_symbol(void *lib, const char *name)
-{
-    FARPROC f = GetProcAddress((HMODULE)lib, name);
-    void *p;
-    memcpy(&p, &f, sizeof p);
-    return p;
-}
-
-static int lib_close(void *lib) { return FreeLibrary((HMODULE)lib) ? 0 : -1; }
-
-static const char *lib_error(void)
-{
-    static char text[64];
-    snprintf(text, sizeof text, "Windows error %lu", (unsigned long)GetLastError());
-    return text;
-}
 
 static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
 
-/* file:///C:/folder/resources */
-static void resource_uri(char *uri, size_t size, const char *folder)
+/* A CPython shared library for --python, its own DLLs (vcruntime140.dll) looked for beside it. */
+static void *python_open(const char *path) { return LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH); }
+
+/* A monotonic clock, s. */
+static double now(void)
 {
-    snprintf(uri, size, "file:///%s/resources", folder);
-    for (char *c = uri; *c; c++)
-        if (*c == '\\')
-            *c = '/';
+    LARGE_INTEGER t, f;
+    QueryPerformanceCounter(&t);
+    QueryPerformanceFrequency(&f);
+    return (double)t.QuadPart / (double)f.QuadPart;
+}
+
+/* This process's CPU time (user and system), s. */
+static double cpu_now(void)
+{
+    FILETIME created, ended, kernel, user;
+    GetProcessTimes(GetCurrentProcess(), &created, &ended, &kernel, &user);
+    ULONGLONG k = ((ULONGLONG)kernel.dwHighDateTime << 32) | kernel.dwLowDateTime;
+    ULONGLONG u = ((ULONGLONG)user.dwHighDateTime << 32) | user.dwLowDateTime;
+    return 1e-7 * (double)(k + u);
 }
 #else
-#define BINARY "%s/binaries/linux64/%s.so"
 typedef pthread_t Thread;
 
-static void *lib_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
-
-static void *lib_symbol(void *lib, const char *name) { return dlsym(lib, name); }
-
-static int lib_close(void *lib) { return dlclose(lib); }
-
-static const char *lib_error(void) { return dlerror(); }
+static void *python_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_GLOBAL); }
 
 static int lib_still_loaded(const char *path)
 {
@@ -102,9 +94,20 @@ static int lib_still_loaded(const char *path)
     return still != NULL;
 }
 
-static void resource_uri(char *uri, size_t size, const char *folder)
+/* A monotonic clock, s. */
+static double now(void)
 {
-    snprintf(uri, size, "file://%s/resources", folder);
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* This process's CPU time (user and system), s. */
+static double cpu_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 #endif
 
@@ -158,6 +161,8 @@ typedef struct {
 } Plan;
 
 static int repeat = 1;
+/* --times: say how long each load and fmi2Instantiate took. */
+static int times = 0;
 
 static void say(const char *format, ...)
 {
@@ -448,12 +453,16 @@ static void run(Plan *p)
     int n = 0;
     for (; n < p->nfmus; n++) {
         Fmu *m = &p->fmus[n];
+        double t0 = now();
         if (!load(p, m))
             break;
         char uri[4200];
         resource_uri(uri, sizeof uri, m->folder);
+        double t1 = now(), c1 = cpu_now();
         m->c = m->instantiate(m->name, fmi2CoSimulation, m->guid, uri, &callbacks, fmi2False,
                               p->logging ? fmi2True : fmi2False);
+        if (times)
+            say("times %s load %.6f instantiate %.6f cpu %.6f", m->name, t1 - t0, now() - t1, cpu_now() - c1);
         if (!m->c) {
             say("%s: fmi2Instantiate returned NULL", m->name);
             p->status = 2;
@@ -560,20 +569,50 @@ static void *job(void *arg)
     return NULL;
 }
 
+/* --python: load the CPython at path and start it as an embedding program does (no signal
+   handlers, the GIL released for the FMUs); 0, else -1 having said why. */
+static int start_host_python(const char *path)
+{
+    void *lib = python_open(path);
+    if (!lib) {
+        say("cannot load %s: %s", path, lib_error());
+        return -1;
+    }
+    void (*initialize)(int) = (void (*)(int))lib_symbol(lib, "Py_InitializeEx");
+    void *(*save_thread)(void) = (void *(*)(void))lib_symbol(lib, "PyEval_SaveThread");
+    const char *(*version)(void) = (const char *(*)(void))lib_symbol(lib, "Py_GetVersion");
+    if (!initialize || !save_thread || !version) {
+        say("%s is not a CPython shared library", path);
+        return -1;
+    }
+    initialize(0);
+    save_thread();
+    char v[32];
+    snprintf(v, sizeof v, "%s", version());
+    v[strcspn(v, " ")] = '\0';
+    say("host started CPython %s", v);
+    return 0;
+}
+
 int main(int argc, char **argv)
 {
     int threads = 0, a = 1;
+    const char *python = NULL;
     for (; a < argc && strncmp(argv[a], "--", 2) == 0; a++) {
         if (strcmp(argv[a], "--threads") == 0)
             threads = 1;
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc)
             repeat = atoi(argv[++a]);
+        else if (strcmp(argv[a], "--times") == 0)
+            times = 1;
+        else if (strcmp(argv[a], "--python") == 0 && a + 1 < argc)
+            python = argv[++a];
         else
             break;
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32
@@ -582,6 +621,8 @@ int main(int argc, char **argv)
         return 1;
     }
 #endif
+    if (python && start_host_python(python) != 0)
+        return 2;
     Plan *plans = calloc((size_t)nplans, sizeof *plans);
     Thread *ids = calloc((size_t)nplans, sizeof *ids);
     if (!plans || !ids)
