@@ -20,7 +20,8 @@ import importlib
 #: The Python API of runs on the SSP (:mod:`wallmo.api`): its ``__all__`` but FIELDS and UNITS,
 #: which come from the lighter :mod:`wallmo.signals`.
 API = ("MASTERS", "run", "compare", "check_fmu", "Result", "RunError", "RunFailed", "path_error", "targets",
-       "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values", "summary_json")
+       "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time", "nan_values", "summary_json",
+       "export")
 #: Submodules reachable as attributes after a bare ``import wallmo`` (imported on first use).
 SUBMODULES = ("api",)
 

@@ -8,6 +8,7 @@
     r.provenance                            # what produced it (SSP hash, every parameter)
     wallmo.run("install", fmus={"controller": "My.fmu"})       # a substitute controller
     wallmo.check_fmu("controller", "My.fmu")                    # its interface mismatches
+    wallmo.export("for-others")             # portable FMUs, SSP, FMI Cross-Check layout
 
 The command line (``wallmo run``, ``compare``, ``check --fmu``) is built on these
 calls.  Every quantity is SI unless its name says otherwise (``_mm``, ``_mrad``).
@@ -31,7 +32,7 @@ from .system.run import Run, RunError
 
 __all__ = ["MASTERS", "FIELDS", "UNITS", "Result", "RunError", "RunFailed", "run", "compare", "check_fmu",
            "path_error", "targets", "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time",
-           "nan_values", "summary_json"]
+           "nan_values", "summary_json", "export"]
 
 #: The co-simulation masters a run can use.
 MASTERS = ("fmpy", "libcosim")
@@ -184,6 +185,24 @@ def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | N
         return substitute.check_candidates(ssp, fmus, values)
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise RunError(unreadable_ssp(ssp, e)) from None
+
+
+def export(out: str | os.PathLike) -> list[Path]:
+    """Write the FMUs and the SSP for other tools into folder ``out``: the portable FMUs
+    (linux64 and win64), WallMo.ssp holding them and the FMI Cross-Check layout
+    ``fmus/2.0/cs/<platform>/wallmo/<version>/<Model>/`` (the FMU, its reference result,
+    input, ``_ref.opt`` and README.md), with SHA256SUMS last; return the paths written.
+    ``out`` may be new, empty or an earlier export, which is replaced.  RunError (one line)
+    if it cannot be made: another folder's files in ``out``, ``out`` not writable, no
+    checkout to build from, no compiler for the Windows front end."""
+    from .system.export import ExportError
+    from .system.export import export as export_to
+    from .system.project import ProjectError
+
+    try:
+        return export_to(out, wallmo_version())
+    except (ExportError, ProjectError, OSError) as e:
+        raise RunError(str(e)) from None
 
 
 # -- what a test asserts on ------------------------------------------------------------

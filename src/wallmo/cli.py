@@ -8,6 +8,7 @@
     wallmo check FILE.ssp [--fmu COMPONENT=FILE ...]
     wallmo accept [--fmu COMPONENT=FILE ...] [--strategy S] [--quick] [-k EXPR] [--junitxml FILE] [--out DIR]
     wallmo build [--force]
+    wallmo export DIR
     wallmo scenarios
 
 Errors are one line on stderr, never a traceback: exit status 1 for a value the run
@@ -411,6 +412,15 @@ def cmd_build(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    """The portable FMUs, the SSP and the FMI Cross-Check layout in DIR; each file written."""
+    from .api import export
+
+    for p in export(args.folder):
+        print(f"wrote {p}")
+    return 0
+
+
 #: How ``wallmo scenarios`` prints a parameter without a value (and --set reads it back).
 UNSET = "-"
 
@@ -565,6 +575,17 @@ def parser() -> argparse.ArgumentParser:
     bld = sub.add_parser("build", help="build the FMUs and build/WallMo.ssp if anything changed")
     bld.add_argument("--force", action="store_true")
     bld.set_defaults(func=cmd_build)
+
+    exp = sub.add_parser("export", help="the FMUs and the SSP for other tools: portable FMUs (linux64, "
+                         "win64), WallMo.ssp and the FMI Cross-Check layout",
+                         description="Write into DIR the portable FMUs (linux64 and win64), WallMo.ssp "
+                         "holding them, and the FMI Cross-Check layout fmus/2.0/cs/<platform>/wallmo/"
+                         "<version>/<Model>/ (the FMU, <Model>_ref.csv, <Model>_in.csv, <Model>_ref.opt, "
+                         "README.md), then SHA256SUMS. DIR may be new, empty or an earlier export (which "
+                         "is replaced); a folder holding other files is refused. The first export "
+                         "compiles the Windows front end with zig (minutes on a new machine).")
+    exp.add_argument("folder", metavar="DIR", help="the export's folder")
+    exp.set_defaults(func=cmd_export)
 
     lst = sub.add_parser("scenarios", help="list the scenarios and their parameters")
     lst.set_defaults(func=cmd_scenarios)

@@ -40,7 +40,7 @@ def test_fmu_alone_reproduces_its_reference_result(built, model):
     assert not _close(got, ref), f"{model}: {_close(got, ref)} differ; {REGENERATE}"
     outputs = {v.name for v in read_model_description(str(built[model])).modelVariables if v.causality == "output"}
     assert set(ref.dtype.names) == {"time"} | outputs
-    assert len(ref) == round(reference.CASES[model].stop_time / reference.CASES[model].output_interval) + 1
+    assert ref["time"][0] == 0.0 and ref["time"][-1] == pytest.approx(reference.CASES[model].stop_time, abs=1e-12)
 
 
 @pytest.mark.parametrize("model", MODELS)

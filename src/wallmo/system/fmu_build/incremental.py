@@ -22,10 +22,11 @@ from .. import fmi_status
 from ..ssp import check_ssp, read_zip, write_zip
 from .bundle import CORE_DIR, SLAVE_IMPORTS, check_imports, core_bundle_id, core_files, digest, refuse, \
     stage_slave_source, support_module_name, support_problems
+from .documentation import documentation_entries
 from .loaders import initial_dependencies, load_bundled_core, variables
 from .model_description import postprocess_model_description
 from .runtime import runtime_entries, runtime_id
-from .sources import CORE_SRC, FMI_STATUS_SRC, ROOT, SLAVES, SUPPORT, require_sources
+from .sources import CORE_SRC, FMI_STATUS_SRC, READMES, ROOT, SLAVES, SUPPORT, require_sources
 from .ssd import pack_ssp, ssp_sources, sync_ssp_sources
 
 SSP_NAME = "WallMo.ssp"
@@ -82,6 +83,12 @@ def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC, windows: bool = False
     return digest(chunks)
 
 
+def fmu_file_inputs(model: str, inputs: str) -> str:
+    """Hash of everything ``<model>.fmu`` is made from: what its GUID is made from
+    (``inputs``, :func:`fmu_inputs_hash`) and its documentation, which is not part of the GUID."""
+    return digest([inputs.encode(), READMES[model].read_bytes()])
+
+
 @functools.lru_cache(maxsize=None)
 def _say_once(line: str) -> None:
     print(line, file=sys.stderr)
@@ -112,7 +119,8 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
     dest = out_dir / f"{model}.fmu"
     state = _load_state(out_dir) if _state is None else _state
     inputs = fmu_inputs_hash(model, core_src, windows, portable)
-    if not force and _up_to_date(state, dest, inputs):
+    file_inputs = fmu_file_inputs(model, inputs)
+    if not force and _up_to_date(state, dest, file_inputs):
         return dest
     check_imports([(str(SLAVES[model]), SLAVES[model].read_bytes()), (str(SUPPORT), SUPPORT.read_bytes())],
                   allowed=SLAVE_IMPORTS, dynamic=True)
@@ -156,8 +164,9 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
     if portable:
         for platform in ("linux64", "win64"):
             entries.update(runtime_entries(platform))
+    entries.update(documentation_entries(model, READMES[model]))
     write_zip(dest, entries)
-    state[dest.name] = {"inputs": inputs, "sha256": file_sha256(dest)}
+    state[dest.name] = {"inputs": file_inputs, "sha256": file_sha256(dest)}
     if rebuilt is not None:
         rebuilt.append(dest.name)
     if _state is None:

@@ -22,6 +22,8 @@ SLAVES = {
     "WallMoController": ROOT / "fmus" / "controller" / "wallmo_controller.py",
     "WallMoJoystick": ROOT / "fmus" / "joystick" / "wallmo_joystick.py",
 }
+#: Model name -> its readme, rendered into the FMU as documentation/index.html.
+READMES = {model: path.parent / "readme.md" for model, path in SLAVES.items()}
 #: Helpers shared by the slaves: bundled beside the slave script (resources/) in every FMU,
 #: under the private name bundle.support_module_name().
 SUPPORT = ROOT / "fmus" / "common" / "wallmo_fmu_support.py"
