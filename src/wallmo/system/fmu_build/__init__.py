@@ -7,14 +7,16 @@
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
 * :mod:`.ssd`: ssp/ generated from the slaves and the scenarios; the SSP archive packed.
 * :mod:`.runtime`: the CPython runtime a portable FMU carries.
+* :mod:`.documentation`: an FMU's documentation/index.html, its readme as HTML.
 * :mod:`.incremental`: build_fmu and build_all, deterministic and incremental.
 
 The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp`.
 """
 from .bundle import (BUNDLE_INIT, BUNDLED_CORE, CORE_DIR, SLAVE_IMPORTS, SUPPORT_IMPORT, core_bundle_id,  # noqa: F401
                      core_files, import_problems, module_name, stage_slave_source, support_module_name)
+from .documentation import INDEX_HTML, index_html  # noqa: F401
 from .incremental import SSP_NAME, STATE_FILE, build_all, build_fmu, file_sha256, fmu_inputs_hash  # noqa: F401
 from .loaders import initial_dependencies, load_bundled_core, load_slave, load_support, variables  # noqa: F401
 from .model_description import UNITS, UnitDef, postprocess_model_description  # noqa: F401
-from .sources import CORE_SRC, FMI_STATUS_SRC, ROOT, SLAVES, SSP_SRC, SUPPORT, require_sources  # noqa: F401
+from .sources import CORE_SRC, FMI_STATUS_SRC, READMES, ROOT, SLAVES, SSP_SRC, SUPPORT, require_sources  # noqa: F401
 from .ssd import SSV_SCENARIOS, connections, pack_ssp, ssd_text, ssp_sources, sync_ssp_sources  # noqa: F401
