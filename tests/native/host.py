@@ -64,14 +64,15 @@ class Model:
 def alone_plan(model: str, fmu: Path, folder: Path, plan: Path, steps: int | None = None,
                logging: bool = False) -> Path:
     """A plan running ``model`` alone on its reference case (fmus/<name>/: its documented
-    input CSV, parameters and output interval), as tests/fmu/test_reference.py does with fmpy;
-    ``steps`` cuts it short."""
+    input CSV, the default parameters and the reference's step), as tests/fmu/test_reference.py
+    does with fmpy; ``steps`` cuts it short."""
+    from fmpy.util import read_csv
+
     case = reference.CASES[model]
+    step = reference.reference_step(read_csv(str(reference.reference_path(fmu_build.ROOT, model))))
     m = Model(fmu, folder)
-    stop = case.stop_time if steps is None else steps * case.output_interval
-    lines = [m.fmu_line("a", model), "master alone", f"time 0.0 {stop!r} {case.output_interval!r}",
-             f"logging {int(logging)}"]
-    lines += [f"param a {m.ref(k)} {_value(v)}" for k, v in case.start().items()]
+    stop = case.stop_time if steps is None else steps * step
+    lines = [m.fmu_line("a", model), "master alone", f"time 0.0 {stop!r} {step!r}", f"logging {int(logging)}"]
     csv = reference.input_path(fmu_build.ROOT, model)
     if case.inputs is not None:
         header = [h.strip('"') for h in csv.read_text().splitlines()[0].split(",")]
