@@ -69,12 +69,16 @@ def read_result(path: Path) -> tuple[list[str], list[list[float]]]:
 
 
 def max_relative_difference(a: list[list[float]], b: list[list[float]]) -> float:
-    """Largest |x - y| / max(|x|, |y|) over the values that differ (0 where all agree)."""
+    """Largest |x - y| relative to the largest magnitude of x's column, over the values that
+    differ (0 where all agree).  Relative to the column, not to the value itself: a joint
+    speed that has decayed to 1e-11 rad/s at rest differs by 1e-19 under wine's libm, which
+    is 1e-8 of itself and nothing of the signal."""
+    scale = [max(abs(row[k]) for row in a) for k in range(len(a[0]))]
     worst = 0.0
     for ra, rb in zip(a, b, strict=True):
-        for x, y in zip(ra, rb, strict=True):
+        for x, y, s in zip(ra, rb, scale, strict=True):
             if x != y:
-                worst = max(worst, abs(x - y) / max(abs(x), abs(y)))
+                worst = max(worst, abs(x - y) / max(s, abs(y)))
     return worst
 
 
