@@ -7,8 +7,9 @@ link outside itself, and nothing of the build machine.  The documentation is not
 the FMU's GUID: editing a readme changes this page only, never modelDescription.xml.
 
 The readme is a build input (an edit rebuilds the FMU); the renderer's version is not, since
-learning it means importing Python-Markdown (0.1 s) on every up-to-date check of ``wallmo
-run``: after an upgrade that changes its markup, ``wallmo build --force`` renews the pages.
+learning it means importing Python-Markdown or reading the installed packages' metadata (0.05
+to 0.15 s here) on every up-to-date check of ``wallmo run``: after an upgrade that changes its
+markup, ``wallmo build --force`` renews the pages.
 """
 from __future__ import annotations
 
