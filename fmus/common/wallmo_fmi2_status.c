@@ -32,10 +32,15 @@
      2. else the CPython shared library named by WALLMO_PYTHON_LIBRARY, if set,
         and only that one: an explicit choice wins over every guess, and a
         wrong one is reported instead of silently replaced by another Python;
-     3. else the one whose Python built the FMU (its path is recorded in
+     3. else, in a portable FMU, its own CPython (LINUX_RUNTIME on Linux), started
+        isolated from the host's environment (PYTHONHOME, PYTHONPATH, site);
+     4. else the one whose Python built the FMU (its path is recorded in
         resources/wallmo_python_library.txt);
-     4. else libpython3.N.so.1.0 (N = PYTHON_MINOR_MAX down to
+     5. else libpython3.N.so.1.0 (N = PYTHON_MINOR_MAX down to
         PYTHON_MINOR_MIN) and libpython3.so, as the dynamic loader finds them.
+   On Linux a libpython the host loaded privately (RTLD_LOCAL) counts as the host's
+   interpreter: it is made global and used if it is CPython 3.PYTHON_MINOR_MIN+, else
+   refused with one message (never a second interpreter beside it).
 
    The library is loaded RTLD_GLOBAL (pythonfmu's library and the standard
    library's extension modules resolve against it) and RTLD_NODELETE: an
@@ -71,10 +76,13 @@
 #define WIN32_LEAN_AND_MEAN
 #include <windows.h>
 #else
+#include <dirent.h>
 #include <dlfcn.h>
 #include <fcntl.h>
+#include <link.h>
 #include <pthread.h>
 #include <sys/file.h>
+#include <sys/stat.h>
 #include <unistd.h>
 #endif
 #include <math.h>
@@ -583,16 +591,26 @@ static void *open_python(const char *path, char *why, size_t size)
     return lib;
 }
 
+/* root + "/" + rel (malloc'd), NULL if out of memory. */
+static char *joined(const char *root, const char *rel)
+{
+    size_t n = strlen(root), m = strlen(rel);
+    char *path = malloc(n + m + 2);
+    if (path) {
+        memcpy(path, root, n);
+        path[n] = '/';
+        memcpy(path + n + 1, rel, m + 1);
+    }
+    return path;
+}
+
 /* The recorded path of the Python shared library that built the FMU (malloc'd), NULL if
    none is recorded.  root: the FMU's unzipped folder. */
 static char *recorded_python(const char *root)
 {
-    size_t n = strlen(root);
-    char *file = malloc(n + sizeof "/" RECORDED_PYTHON);
+    char *file = joined(root, RECORDED_PYTHON);
     if (!file)
         return NULL;
-    memcpy(file, root, n);
-    strcpy(file + n, "/" RECORDED_PYTHON);
     FILE *f = fopen(file, "r");
     free(file);
     if (!f)
@@ -608,23 +626,162 @@ static char *recorded_python(const char *root)
     return path;
 }
 
+/* A portable FMU's own CPython (see "the bundled runtime" below): LINUX_RUNTIME, relative to
+   the FMU's root folder, holds libpython3.N.so.1.0, the standard library as python3N.zip,
+   lib-dynload/ (its extension modules) and deps/ (libraries besides glibc that these and
+   pythonfmu's library need: libstdc++, libgcc_s, zlib). */
+#define LINUX_RUNTIME "binaries/linux64/runtime"
+
+/* The runtime folder whose interpreter find_python chose (malloc'd; NULL: not the bundled one):
+   start_python then starts that interpreter isolated from the host's environment. */
+static char *bundled_home;
+
+/* The path of the bundled libpython3.N.so.1.0 in home (malloc'd), NULL if there is none. */
+static char *bundled_library(const char *home)
+{
+    DIR *dir = opendir(home);
+    if (!dir)
+        return NULL;
+    char *found = NULL;
+    for (struct dirent *e; !found && (e = readdir(dir));)
+        if (strncmp(e->d_name, "libpython3.", 11) == 0 && strstr(e->d_name, ".so"))
+            found = joined(home, e->d_name);
+    closedir(dir);
+    return found;
+}
+
+/* Each library of home/deps whose name the dynamic loader cannot resolve on this system is
+   loaded from there (RTLD_LOCAL: it only has to be known by its name when pythonfmu's library
+   or an extension module needs it).  The system's own copy wins where there is one: it is
+   made for this system's glibc, and a library a host has loaded already cannot be loaded
+   twice.  A few passes, as a library may need another one of deps. */
+static void load_bundled_deps(const char *home)
+{
+    char *folder = joined(home, "deps");
+    for (int pass = 0; folder && pass < 3; pass++) {
+        DIR *dir = opendir(folder);
+        if (!dir)
+            break;
+        for (struct dirent *e; (e = readdir(dir));) {
+            if (e->d_name[0] == '.' || dlopen(e->d_name, RTLD_NOW | RTLD_LOCAL))
+                continue;
+            char *path = joined(folder, e->d_name);
+            if (path)
+                dlopen(path, RTLD_NOW | RTLD_LOCAL); /* kept loaded, as the system's copy */
+            free(path);
+        }
+        closedir(dir);
+    }
+    free(folder);
+}
+
+/* A host's own libpython that it loaded privately (dlopen RTLD_LOCAL: invisible to
+   RTLD_DEFAULT), found among the process's loaded objects: its path, if any. */
+struct private_search {
+    char path[1024];
+};
+
+static int find_private_python(struct dl_phdr_info *info, size_t size, void *data)
+{
+    (void)size;
+    const char *name = info->dlpi_name, *slash = name ? strrchr(name, '/') : NULL;
+    const char *base = slash ? slash + 1 : name;
+    if (!base || strncmp(base, "libpython", 9) != 0)
+        return 0;
+    snprintf(((struct private_search *)data)->path, sizeof ((struct private_search *)data)->path, "%s", name);
+    return 1;
+}
+
+/* One lock for the whole process around finding and starting Python: each FMU has its own copy
+   of this library (and a portable one its own copy of CPython), so a static mutex is not
+   shared; a flock on the process's executable file is (flock locks conflict between open
+   files, even in one process).  -1 if it cannot be had (no /proc): start_python then locks the
+   Python library's file, as before there were bundled runtimes. */
+static int process_lock = -1;
+
+static void lock_process(void)
+{
+    process_lock = open("/proc/self/exe", O_RDONLY | O_CLOEXEC);
+    if (process_lock >= 0 && flock(process_lock, LOCK_EX) != 0) {
+        close(process_lock);
+        process_lock = -1;
+    }
+}
+
+static void unlock_process(void)
+{
+    if (process_lock >= 0)
+        close(process_lock); /* releases the lock */
+    process_lock = -1;
+}
+
 /* A handle to CPython's symbols in *python (RTLD_DEFAULT if the process has them already),
-   found in the documented order: 0, else -1 with one message for the host's logger in error. */
+   found in the documented order: 0, else -1 with one message for the host's logger in error.
+   Takes the process lock, which start_python releases (and this on failure). */
+static int find_python_locked(const char *root, void **python, char *error, size_t size);
+
 static int find_python(const char *root, void **python, char *error, size_t size)
+{
+    lock_process();
+    int found = find_python_locked(root, python, error, size);
+    if (found != 0)
+        unlock_process();
+    return found;
+}
+
+static int find_python_locked(const char *root, void **python, char *error, size_t size)
 {
     char why[1200];
     *python = RTLD_DEFAULT; /* NULL in glibc */
-    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized"))
+    free(bundled_home);
+    bundled_home = joined(root, LINUX_RUNTIME);
+    struct stat st;
+    if (bundled_home && stat(bundled_home, &st) == 0 && S_ISDIR(st.st_mode)) {
+        load_bundled_deps(bundled_home);
+    } else {
+        free(bundled_home);
+        bundled_home = NULL;
+    }
+    char *home = bundled_home;
+    bundled_home = NULL; /* set again below if the bundled interpreter is the one chosen */
+    if (dlsym(RTLD_DEFAULT, "Py_IsInitialized")) {
+        free(home);
         return 0;
+    }
+    /* A libpython the host loaded privately: a second CPython beside it would share the
+       process's global symbol scope with its extension modules, so it is made global and
+       used (it is the host's interpreter), or refused. */
+    struct private_search private = {""};
+    dl_iterate_phdr(find_private_python, &private);
+    if (private.path[0]) {
+        free(home);
+        void *lib = dlopen(private.path, RTLD_NOW | RTLD_NOLOAD | RTLD_GLOBAL | RTLD_NODELETE);
+        char version[64] = "?";
+        int minor = 0;
+        if (lib && python_version(lib, &minor, version, sizeof version) && minor >= PYTHON_MINOR_MIN) {
+            *python = lib;
+            return 0;
+        }
+        snprintf(error, size,
+                 "this process has loaded %s privately (not RTLD_GLOBAL), %s; the FMU cannot start a "
+                 "second CPython beside it (both would share the process's symbols and crash). Load a "
+                 "CPython 3.%d or newer RTLD_GLOBAL in the host before the FMU, or run the FMU in a "
+                 "process of its own",
+                 private.path, lib ? (minor > 0 ? "a CPython older than 3.10" : "which is no usable CPython")
+                                   : "which cannot be made global",
+                 PYTHON_MINOR_MIN);
+        return -1;
+    }
     const char *chosen = getenv(PYTHON_ENV);
     if (chosen && chosen[0]) {
+        free(home);
         void *lib = *python = open_python(chosen, why, sizeof why);
         if (!lib)
             snprintf(error, size,
                      "cannot use the CPython shared library that " PYTHON_ENV " names: %s. Set " PYTHON_ENV
                      " to the path of a CPython 3.%d or newer shared library (libpython3.N.so.1.0), or unset "
-                     "it to let the FMU look for one (the Python that built it, then libpython3.N.so.1.0 "
-                     "and libpython3.so on the dynamic loader's path)",
+                     "it to let the FMU look for one (its own, the Python that built it, then "
+                     "libpython3.N.so.1.0 and libpython3.so on the dynamic loader's path)",
                      why, PYTHON_MINOR_MIN);
         return lib ? 0 : -1;
     }
@@ -632,6 +789,21 @@ static int find_python(const char *root, void **python, char *error, size_t size
              "found no CPython 3.%d or newer shared library (libpython3.N.so.1.0), which it needs: the "
              "host has no Python interpreter; " PYTHON_ENV " is not set; ",
              PYTHON_MINOR_MIN);
+    if (home) {
+        char *library = bundled_library(home);
+        void *lib = library ? open_python(library, why, sizeof why) : NULL;
+        free(library);
+        if (lib) {
+            *python = lib;
+            bundled_home = home;
+            return 0;
+        }
+        append(error, size, "the FMU's own CPython in %s cannot be used (%s); ", home,
+               library ? why : "there is no libpython3.N.so in it");
+        free(home);
+    } else {
+        append(error, size, "the FMU carries no CPython of its own (no %s/%s); ", root, LINUX_RUNTIME);
+    }
     char *recorded = recorded_python(root);
     if (recorded) {
         void *lib = *python = open_python(recorded, why, sizeof why);
@@ -664,9 +836,63 @@ static int find_python(const char *root, void **python, char *error, size_t size
     return -1;
 }
 
+typedef void PySetPathTYPE(const wchar_t *);
+
+/* The bundled runtime in home started isolated from the host: its standard library and
+   extension modules only (Py_SetPath), its own home (Py_SetPythonHome), and the legacy
+   configuration flags so that PYTHONHOME, PYTHONPATH and the other PYTHON* variables are
+   ignored and neither site nor the user's site-packages are imported.  These pre-3.12
+   functions suffice: the bundled version is the build's, 3.10 to 3.12.  -1 with the reason in
+   error if one is missing. */
+static int isolate_bundled(void *python, const char *home, int minor, char *error, size_t size)
+{
+    static const char *flags[] = {"Py_IgnoreEnvironmentFlag", "Py_NoUserSiteDirectory", "Py_NoSiteFlag"};
+    PyDecodeLocaleTYPE *decode_locale = (PyDecodeLocaleTYPE *)dlsym(python, "Py_DecodeLocale");
+    PySetPathTYPE *set_home = (PySetPathTYPE *)dlsym(python, "Py_SetPythonHome");
+    PySetPathTYPE *set_path = (PySetPathTYPE *)dlsym(python, "Py_SetPath");
+    if (!decode_locale || !set_home || !set_path) {
+        snprintf(error, size, "the FMU's own CPython in %s lacks Py_SetPythonHome or Py_SetPath", home);
+        return -1;
+    }
+    for (size_t i = 0; i < sizeof flags / sizeof flags[0]; i++) {
+        int *flag = (int *)dlsym(python, flags[i]);
+        if (!flag) {
+            snprintf(error, size, "the FMU's own CPython in %s lacks %s", home, flags[i]);
+            return -1;
+        }
+        *flag = 1;
+    }
+    size_t n = strlen(home);
+    char *path = malloc(2 * n + 64);
+    if (!path) {
+        snprintf(error, size, "out of memory");
+        return -1;
+    }
+    snprintf(path, 2 * n + 64, "%s/python3%d.zip:%s/lib-dynload", home, minor, home);
+    wchar_t *whome = decode_locale(home, NULL), *wpath = decode_locale(path, NULL); /* live as long as Python */
+    free(path);
+    if (!whome || !wpath) {
+        snprintf(error, size, "cannot decode the path %s", home);
+        return -1;
+    }
+    set_home(whome);
+    set_path(wpath);
+    return 0;
+}
+
 /* Start the interpreter in python (a find_python handle) unless it runs already, and leave
-   the GIL released.  0 on success, else -1 with the reason in error. */
+   the GIL released; releases find_python's process lock.  0 on success, else -1 with the
+   reason in error. */
+static int start_python_locked(void *python, char *error, size_t size);
+
 static int start_python(void *python, char *error, size_t size)
+{
+    int started = start_python_locked(python, error, size);
+    unlock_process();
+    return started;
+}
+
+static int start_python_locked(void *python, char *error, size_t size)
 {
     PyIsInitializedTYPE *is_initialized = (PyIsInitializedTYPE *)dlsym(python, "Py_IsInitialized");
     PyInitializeExTYPE *initialize = (PyInitializeExTYPE *)dlsym(python, "Py_InitializeEx");
@@ -687,19 +913,22 @@ static int start_python(void *python, char *error, size_t size)
                  "process (%s)", version, path);
         return 0;
     }
-    /* The FMUs of one process may start at once from several threads, each with its own copy
-       of this library: a lock on the Python library's file (flock locks conflict between open
-       files, even in one process) lets one of them start Python. */
-    int lock = open(path, O_RDONLY | O_CLOEXEC);
+    /* Without the process lock: a lock on the Python library's file lets one of the FMUs
+       that share it start Python. */
+    int lock = process_lock >= 0 ? -1 : open(path, O_RDONLY | O_CLOEXEC);
     if (lock >= 0)
         flock(lock, LOCK_EX);
+    int status = 0;
     if (is_initialized()) {
         snprintf(python_note, sizeof python_note, "running in the CPython %s another FMU started in this "
                  "process (%s)", version, path);
+    } else if (bundled_home && isolate_bundled(python, bundled_home, minor, error, size) != 0) {
+        status = -1;
     } else {
         /* CPython finds its standard library from the program name; embedded, that is
            "python3" searched on PATH, whichever Python that is.  Name a program in the library's
-           own folder instead: the search then starts there (PYTHONHOME still wins). */
+           own folder instead: the search then starts there (PYTHONHOME still wins, except for
+           the bundled runtime, whose home and path are set). */
         char *program = malloc(strlen(path) + sizeof "/python3");
         if (program && set_program_name && decode_locale) {
             strcpy(program, path);
@@ -712,11 +941,12 @@ static int start_python(void *python, char *error, size_t size)
         free(program);
         initialize(0); /* 0: no signal handlers in the host */
         save_thread(); /* release the GIL: pythonfmu takes it in every call, in any thread */
-        snprintf(python_note, sizeof python_note, "started CPython %s (%s)", version, path);
+        snprintf(python_note, sizeof python_note, "started CPython %s (%s)%s", version, path,
+                 bundled_home ? ", the FMU's own, isolated from the environment" : "");
     }
     if (lock >= 0)
         close(lock); /* releases the lock */
-    return 0;
+    return status;
 }
 
 #endif

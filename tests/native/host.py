@@ -7,7 +7,11 @@ comment at the top of wallmo_host.c) and the FMUs' unzipped folders.
 """
 from __future__ import annotations
 
+import glob
 import os
+import re
+import shlex
+import shutil
 import subprocess
 import zipfile
 from pathlib import Path
@@ -116,4 +120,38 @@ def run(host: Path, *args: str | os.PathLike, cwd: Path, env: dict[str, str] | N
     no venv on PATH, nothing of the caller's) in the working folder ``cwd``."""
     assignments = [f"{k}={v}" for k, v in (env or {}).items()]
     return subprocess.run(["/usr/bin/env", "-i", *assignments, str(host), *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def machine_pythons() -> list[str]:
+    """Every CPython shared library of this machine: those the dynamic loader finds by the
+    standard names (ldconfig's cache) and those of the installations in the usual places."""
+    out = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True).stdout
+    found = {m.group(1) for m in re.finditer(r"libpython3[.\d]*\.so[.\d]* .*=> (\S+)", out)}
+    for pattern in ("/root/.pyenv/versions/*/lib/libpython*.so*", "/usr/lib/*/libpython*.so*",
+                    "/usr/lib/libpython*.so*", "/usr/local/lib/libpython*.so*", "/opt/*/lib/libpython*.so*"):
+        found.update(glob.glob(pattern))
+    return sorted(p for p in found if Path(p).is_file() and not Path(p).is_symlink())
+
+
+def system_libraries(*sonames: str) -> list[str]:
+    """The files the dynamic loader resolves ``sonames`` to (ldconfig's cache), symlinks followed."""
+    out = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True).stdout
+    return sorted({os.path.realpath(m.group(2)) for m in re.finditer(r"^\s*(\S+) .*=> (\S+)", out, re.M)
+                   if m.group(1) in sonames})
+
+
+def can_hide() -> bool:
+    """Whether this machine lets a test hide files in a private mount namespace (``unshare -rm``)."""
+    return shutil.which("unshare") is not None and subprocess.run(["unshare", "-rm", "true"]).returncode == 0
+
+
+def run_hidden(host: Path, *args: str | os.PathLike, cwd: Path, hide: list[str],
+               env: dict[str, str] | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
+    """:func:`run` in a private mount namespace in which each file of ``hide`` is /dev/null
+    (``unshare -rm``; the caller checks :func:`can_hide`)."""
+    binds = " && ".join(f"mount --bind /dev/null {shlex.quote(path)}" for path in hide) or "true"
+    assignments = " ".join(shlex.quote(f"{k}={v}") for k, v in (env or {}).items())
+    script = f'{binds} && exec /usr/bin/env -i {assignments} "$0" "$@"'
+    return subprocess.run(["unshare", "-rm", "sh", "-c", script, str(host), *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)

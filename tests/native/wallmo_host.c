@@ -1,6 +1,6 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--private-python LIB] PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -9,7 +9,10 @@
    binaries\win64\<modelIdentifier>.dll in its Windows build), instantiates, sets the parameters,
    initialises, steps, reads the outputs, terminates, frees and dlcloses.  With --repeat N
    it does all that N times and fails unless every repetition gives the same result; with
-   --threads each plan runs in its own thread, all started at once.
+   --threads each plan runs in its own thread, all started at once.  With --private-python
+   (Linux) the host first loads the CPython shared library LIB with RTLD_LOCAL and starts it
+   (Py_InitializeEx(0), the GIL released), as an application that embeds a Python of its own
+   without exporting it to the libraries it loads.
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -105,6 +108,21 @@ static int lib_still_loaded(const char *path)
 static void resource_uri(char *uri, size_t size, const char *folder)
 {
     snprintf(uri, size, "file://%s/resources", folder);
+}
+
+/* --private-python: LIB loaded RTLD_LOCAL and started; 0, else -1 (said). */
+static int start_private_python(const char *path)
+{
+    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    void (*initialize)(int) = lib ? (void (*)(int))dlsym(lib, "Py_InitializeEx") : NULL;
+    void *(*save_thread)(void) = lib ? (void *(*)(void))dlsym(lib, "PyEval_SaveThread") : NULL;
+    if (!initialize || !save_thread) {
+        fprintf(stderr, "cannot start the private Python %s: %s\n", path, lib ? "not a CPython" : dlerror());
+        return -1;
+    }
+    initialize(0);
+    save_thread();
+    return 0;
 }
 #endif
 
@@ -568,12 +586,18 @@ int main(int argc, char **argv)
             threads = 1;
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc)
             repeat = atoi(argv[++a]);
+#ifndef _WIN32
+        else if (strcmp(argv[a], "--private-python") == 0 && a + 1 < argc) {
+            if (start_private_python(argv[++a]) != 0)
+                return 1;
+        }
+#endif
         else
             break;
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--private-python LIB] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32

@@ -68,9 +68,12 @@ WINDOWS_TARGET = "x86_64-windows-gnu"
 RECORDED_PYTHON = "resources/wallmo_python_library.txt"
 #: Environment variable naming the CPython shared library an FMU uses (PYTHON_ENV in the C file).
 PYTHON_ENV = "WALLMO_PYTHON_LIBRARY"
+#: A portable FMU's bundled CPython runtime for Linux, relative to the FMU's root folder
+#: (LINUX_RUNTIME in the C file; fmu_build.runtime_linux makes it).
+LINUX_RUNTIME = "binaries/linux64/runtime"
 #: The names above that the C file defines too (``#define NAME "value"``): compile_library
 #: refuses a front end whose value differs (c_constant_problems).
-SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV")
+SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV", "LINUX_RUNTIME")
 #: zig's target: x86-64 Linux with glibc 2.17 (zig links against its own stubs of that
 #: version, so the binary neither depends on the build machine's glibc nor needs a newer one).
 ZIG_TARGET = "x86_64-linux-gnu.2.17"
