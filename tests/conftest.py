@@ -30,6 +30,15 @@ def built_windows(tmp_path_factory, worker_id) -> dict[str, Path]:
     return fmu_build.build_all(out, sync_sources=False, windows=True)
 
 
+@pytest.fixture(scope="session")
+def built_portable(tmp_path_factory, worker_id) -> dict[str, Path]:
+    """As :func:`built`, a portable build: both front ends, each platform's CPython runtime
+    bundled, nothing of the build machine recorded (the Windows front end is compiled by zig:
+    minutes the first time on a machine)."""
+    out = shared_folder(tmp_path_factory, worker_id) / "fmu_build_portable"
+    return fmu_build.build_all(out, sync_sources=False, portable=True)
+
+
 def shared_folder(tmp_path_factory, worker_id: str) -> Path:
     """The test run's temporary folder that every xdist worker sees."""
     base = tmp_path_factory.getbasetemp()
