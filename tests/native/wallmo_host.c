@@ -1,6 +1,6 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] [--private-python LIB] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--private-python LIB] [--time] PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -12,7 +12,8 @@
    --threads each plan runs in its own thread, all started at once.  With --private-python
    (Linux) the host first loads the CPython shared library LIB with RTLD_LOCAL and starts it
    (Py_InitializeEx(0), the GIL released), as an application that embeds a Python of its own
-   without exporting it to the libraries it loads.
+   without exporting it to the libraries it loads.  --time (Linux) says how long each
+   fmi2Instantiate took.
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -40,6 +41,7 @@
 #else
 #include <dlfcn.h>
 #include <pthread.h>
+#include <time.h>
 #endif
 #include <math.h>
 #include <stdarg.h>
@@ -176,6 +178,21 @@ typedef struct {
 } Plan;
 
 static int repeat = 1;
+static int timed = 0; /* --time: say how long each fmi2Instantiate took (Linux) */
+
+/* A clock [s]: CLOCK_MONOTONIC (wall) or CLOCK_PROCESS_CPUTIME_ID (this process's CPU time); 0
+   on Windows, where --time is not available. */
+static double seconds(int clock)
+{
+#ifdef _WIN32
+    (void)clock;
+    return 0.0;
+#else
+    struct timespec t;
+    clock_gettime(clock ? CLOCK_PROCESS_CPUTIME_ID : CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+#endif
+}
 
 static void say(const char *format, ...)
 {
@@ -470,8 +487,11 @@ static void run(Plan *p)
             break;
         char uri[4200];
         resource_uri(uri, sizeof uri, m->folder);
+        double wall = seconds(0), cpu = seconds(1);
         m->c = m->instantiate(m->name, fmi2CoSimulation, m->guid, uri, &callbacks, fmi2False,
                               p->logging ? fmi2True : fmi2False);
+        if (timed)
+            say("%s: fmi2Instantiate took %.6f s (CPU %.6f s)", m->name, seconds(0) - wall, seconds(1) - cpu);
         if (!m->c) {
             say("%s: fmi2Instantiate returned NULL", m->name);
             p->status = 2;
@@ -587,6 +607,8 @@ int main(int argc, char **argv)
         else if (strcmp(argv[a], "--repeat") == 0 && a + 1 < argc)
             repeat = atoi(argv[++a]);
 #ifndef _WIN32
+        else if (strcmp(argv[a], "--time") == 0)
+            timed = 1;
         else if (strcmp(argv[a], "--private-python") == 0 && a + 1 < argc) {
             if (start_private_python(argv[++a]) != 0)
                 return 1;
@@ -597,7 +619,7 @@ int main(int argc, char **argv)
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] [--private-python LIB] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--private-python LIB] [--time] PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32
