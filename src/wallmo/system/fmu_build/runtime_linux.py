@@ -12,7 +12,8 @@
   libgcc_s, zlib), which the front end loads only where the system has none of that name.
 
 The front end (fmus/common/wallmo_fmi2_status.c) finds it from its own path.  CPython's
-licence goes into the FMU as LICENSE_ENTRY.  A build Python without a shared library gives no
+licence goes into the FMU as LICENSE_ENTRY, and the system package's copyright file of each
+library of deps/ beside it, where the build machine has one (Debian's).  A build Python without a shared library gives no
 runtime: the build says so in one line and the FMU is a tool coupling (it needs a Python on
 the target).
 """
@@ -35,8 +36,10 @@ from .runtime_imports import GLIBC_LIBRARIES, needed_libraries, stdlib_cut, stdl
 
 #: The runtime's folder in the FMU (the front end's LINUX_RUNTIME).
 RUNTIME_DIR = fmi_status.LINUX_RUNTIME
+#: Where the licences of what the runtime carries go in the FMU.
+LICENSE_FOLDER = "documentation/licenses"
 #: CPython's licence (the PSF licence agreement and its history) in the FMU.
-LICENSE_ENTRY = "documentation/licenses/CPython-linux64-LICENSE.txt"
+LICENSE_ENTRY = f"{LICENSE_FOLDER}/CPython-linux64-LICENSE.txt"
 #: What the configure prefix becomes in the bundled libpython (cut or padded to its length).
 NEUTRAL_PREFIX = "/nonexistent/wallmo-runtime"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -109,6 +112,23 @@ def dependencies(binaries: list[Path]) -> dict[str, Path]:
     return dict(sorted(found.items()))
 
 
+def copyright_text(library: Path) -> bytes | None:
+    """The copyright and licence file of the system package that installed ``library``
+    (Debian's /usr/share/doc/<package>/copyright, found with ``dpkg -S``), None where there is
+    no such package manager or file."""
+    if shutil.which("dpkg") is None:
+        return None
+    text = str(library)
+    for candidate in dict.fromkeys([text, text.replace("/usr/lib/", "/lib/", 1)]):   # merged /usr
+        p = subprocess.run(["dpkg", "-S", candidate], capture_output=True, text=True)
+        if p.returncode == 0 and p.stdout:
+            package = p.stdout.split(":", 1)[0].strip()
+            doc = Path("/usr/share/doc") / package / "copyright"
+            if doc.is_file():
+                return doc.read_bytes()
+    return None
+
+
 def pythonfmu_library() -> Path:
     """pythonfmu's Linux export library (each FMU's <model>_pythonfmu.so is a copy)."""
     import pythonfmu
@@ -148,6 +168,9 @@ def _entries_for(library: Path) -> dict[str, bytes]:
         out[f"{RUNTIME_DIR}/lib-dynload/{file.name}"] = without_prefixes(stripped(file))
     for soname, file in dependencies([library, pythonfmu_library(), *cut.extensions.values()]).items():
         out[f"{RUNTIME_DIR}/deps/{soname}"] = stripped(file)
+        text = copyright_text(file)
+        if text is not None:
+            out[f"{LICENSE_FOLDER}/linux64-{soname}-copyright.txt"] = text
     return out
 
 
@@ -166,12 +189,19 @@ def entries() -> dict[str, bytes]:
 @functools.lru_cache(maxsize=None)
 def identity() -> str:
     """What identifies the bundled runtime (part of the FMU's input hash): the Python's version,
-    the hashes of its shared library and pythonfmu's, and strip's version."""
+    strip's version, and a hash of the files it is made from (libpython, pythonfmu's library,
+    the cut's modules and extension modules, the libraries of deps/)."""
     library = fmi_status.build_python_library()
     if library is None:
         return "none"
     cmd = strip_command()
     strip = subprocess.run([cmd[0], "--version"], capture_output=True, text=True).stdout.splitlines()[0] \
         if cmd else "no strip"
-    digests = [hashlib.sha256(p.read_bytes()).hexdigest()[:16] for p in (library, pythonfmu_library())]
-    return f"CPython {sys.version.split()[0]} {library.name} {' '.join(digests)}; {strip}"
+    cut = stdlib_cut()
+    binaries = [library, pythonfmu_library(), *cut.extensions.values()]
+    files = [*binaries, *cut.modules.values(), *dependencies(binaries).values()]
+    h = hashlib.sha256()
+    for file in files:
+        h.update(f"{file.name}\0".encode())     # names only: the hash is the same on another machine
+        h.update(hashlib.sha256(file.read_bytes()).digest())
+    return f"CPython {sys.version.split()[0]} {library.name} {h.hexdigest()[:32]}; {strip}"
