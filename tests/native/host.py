@@ -155,3 +155,15 @@ def run_hidden(host: Path, *args: str | os.PathLike, cwd: Path, hide: list[str],
     script = f'{binds} && exec /usr/bin/env -i {assignments} "$0" "$@"'
     return subprocess.run(["unshare", "-rm", "sh", "-c", script, str(host), *map(str, args)], cwd=cwd,
                           capture_output=True, text=True, timeout=timeout)
+
+
+def instantiate_in_fmpy(fmu: Path, folder: Path, instance: str = "joystick") -> None:
+    """``fmu`` unzipped into ``folder``, instantiated (logging on) and freed by fmpy in this
+    Python process; the front end's messages go to this process's stdout."""
+    from fmpy.fmi2 import FMU2Slave
+
+    m = Model(fmu, folder)
+    slave = FMU2Slave(guid=m.md.guid, unzipDirectory=str(m.folder), modelIdentifier=m.identifier,
+                      instanceName=instance)
+    slave.instantiate(loggingOn=True)
+    slave.freeInstance()

@@ -192,13 +192,7 @@ def test_each_fmu_runs_on_a_python_without_numpy(built, native_host, tmp_path, l
 
 def test_in_a_python_host_the_fmu_uses_that_interpreter(built, tmp_path, capfd):
     """In fmpy's process (a Python host) the front end starts no Python of its own."""
-    from fmpy.fmi2 import FMU2Slave
-
-    m = host.Model(built["WallMoJoystick"], tmp_path / "fmu")
-    fmu = FMU2Slave(guid=m.md.guid, unzipDirectory=str(m.folder), modelIdentifier=m.identifier,
-                    instanceName="joystick")
-    fmu.instantiate(loggingOn=True)
-    fmu.freeInstance()
+    host.instantiate_in_fmpy(built["WallMoJoystick"], tmp_path / "fmu")
     out = capfd.readouterr().out
     assert f"running in the CPython {'.'.join(map(str, sys.version_info[:3]))} already started" in out, out
     assert "started CPython" not in out

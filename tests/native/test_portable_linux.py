@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import getpass
 import os
+import subprocess
 import sys
 import sysconfig
 import zipfile
@@ -195,13 +196,7 @@ def test_python_hosts_use_their_own_interpreter_and_give_the_same_bits(built, bu
     """fmpy (and libcosim, if installed) load the portable FMUs into their own Python process:
     the FMUs run in that interpreter, and every scenario and strategy gives bit for bit the
     result of the default (tool-coupling) build."""
-    from fmpy.fmi2 import FMU2Slave
-
-    m = host.Model(built_portable["WallMoJoystick"], tmp_path / "fmu")
-    fmu = FMU2Slave(guid=m.md.guid, unzipDirectory=str(m.folder), modelIdentifier=m.identifier,
-                    instanceName="joystick")
-    fmu.instantiate(loggingOn=True)
-    fmu.freeInstance()
+    host.instantiate_in_fmpy(built_portable["WallMoJoystick"], tmp_path / "fmu")
     out = capfd.readouterr().out
     assert f"running in the CPython {VERSION} already started" in out and OWN not in out, out
     masters = [run_fmpy]
@@ -255,3 +250,38 @@ def test_each_portable_fmu_carries_the_runtime_and_its_licence_within_10_mb(buil
     assert runtime_linux.LICENSE_ENTRY in names
     assert f"{fmi_status.LINUX_RUNTIME}/{runtime_linux.zip_name()}" in names
     assert f"{fmi_status.LINUX_RUNTIME}/deps/libstdc++.so.6" in names
+
+
+def test_the_default_build_carries_no_runtime_and_never_makes_one(built, monkeypatch):
+    """`wallmo run`'s build pays nothing for the portable one: its FMUs carry no runtime, and
+    their input hash does not ask for one."""
+    for model in MODELS:
+        with zipfile.ZipFile(built[model]) as z:
+            assert not [n for n in z.namelist() if n.startswith(fmi_status.LINUX_RUNTIME)]
+
+    def refuse() -> str:
+        raise AssertionError("the default build asked for the bundled runtime")
+
+    monkeypatch.setattr(runtime_linux, "identity", refuse)
+    monkeypatch.setattr(runtime_linux, "entries", refuse)
+    fmu_build.fmu_inputs_hash("WallMoPlant")
+
+
+_RUNTIME_HASH = """
+import hashlib
+from wallmo.system.fmu_build import runtime_linux
+h = hashlib.sha256()
+for name, data in sorted(runtime_linux.entries().items()):
+    h.update(name.encode() + b"\\0" + hashlib.sha256(data).digest())
+print(h.hexdigest())
+"""
+
+
+@pytest.mark.long
+def test_the_runtime_is_the_same_bytes_from_two_processes():
+    """Made twice, in two fresh processes (the .pyc and the stripped libraries included):
+    the same entries, byte for byte."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(fmu_build.ROOT / "src"), str(fmu_build.ROOT)])}
+    runs = [subprocess.run([sys.executable, "-c", _RUNTIME_HASH], capture_output=True, text=True, env=env,
+                           check=True).stdout for _ in range(2)]
+    assert runs[0] == runs[1] and len(runs[0].strip()) == 64
