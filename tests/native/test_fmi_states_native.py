@@ -25,11 +25,15 @@ WORDS = {INSTANTIATED: "instantiated", INIT: "init", STEP: "step", TERMINATED: "
 STATE_OF = {w: s for s, w in WORDS.items()}
 
 
+def compile_host(dest: Path) -> Path:
+    """The host compiled with the build's C compiler (it links no Python)."""
+    return fmi_status.compile_c(SOURCE, dest, flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"),
+                                libs=("-ldl",))
+
+
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    """The host compiled with the build's C compiler (it links no Python)."""
-    return fmi_status.compile_c(SOURCE, tmp_path_factory.mktemp("native") / "fmi_states_host",
-                                flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"), libs=("-ldl",))
+    return compile_host(tmp_path_factory.mktemp("native") / "fmi_states_host")
 
 
 def plan(fmu: Path, folder: Path, path: Path) -> Path:
@@ -76,8 +80,15 @@ def test_every_function_in_every_state_natively(built, host, tmp_path, model):
     p = plan(built[model], tmp_path / "fmu", tmp_path / "plan.txt")
     proc = native.run(host, p, cwd=tmp_path)
     assert proc.returncode == 0, (proc.stderr[-3000:], proc.stdout[-3000:])
-    cases = parse(proc.stdout)
-    assert len(cases) == len(STATES) * len(TABLE)
+    wrong = table_problems(proc.stdout)
+    assert not wrong, "\n".join(wrong)
+
+
+def table_problems(stdout: str) -> list[str]:
+    """What the host's output (every function in every state) says differs from the table."""
+    cases = parse(stdout)
+    if len(cases) != len(STATES) * len(TABLE):
+        return [f"{len(cases)} cases, want {len(STATES) * len(TABLE)}"]
     wrong = []
     for case in cases:
         state, function = case["state"], case["function"]
@@ -94,7 +105,7 @@ def test_every_function_in_every_state_natively(built, host, tmp_path, model):
         limit = WARNING if state != FATAL_STATE else ERROR
         if any(s >= limit for s, m in case["free"]):
             wrong.append(f"{state} {function}: freeing logged {case['free']}")
-    assert not wrong, "\n".join(wrong)
+    return wrong
 
 
 #: The FMU-state functions and the wrong pointers they are given (tests/native/fmi_states_host.c):

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import glob
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -126,25 +125,16 @@ def test_a_python_library_that_cannot_be_loaded_gives_one_clear_message(built, n
     assert str(missing) in line and "unset it" in line
 
 
-def _loader_pythons() -> list[str]:
-    """Files the dynamic loader would find by the standard names (ldconfig's cache)."""
-    out = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True).stdout
-    return sorted({m.group(1) for m in re.finditer(r"libpython3[.\d]*\.so[.\d]* .*=> (\S+)", out)})
-
-
 def test_no_python_anywhere_gives_one_clear_message(built, native_host, tmp_path):
     """No Python in the host, none named, the recorded one gone (the FMU moved to another
     machine) and none the loader finds (hidden in a private mount namespace): NULL from
     fmi2Instantiate and one message that says what was looked for and what to do."""
-    if shutil.which("unshare") is None or subprocess.run(["unshare", "-rm", "true"]).returncode != 0:
+    if not host.can_hide():
         pytest.skip("needs `unshare -rm` (a private mount namespace) to hide the machine's Pythons")
     plan = host.alone_plan("WallMoJoystick", built["WallMoJoystick"], tmp_path / "fmu", tmp_path / "plan.txt")
     gone = "/opt/build-machine/lib/libpython3.11.so.1.0"
     (tmp_path / "fmu" / fmi_status.RECORDED_PYTHON).write_text(gone + "\n")
-    hide = " && ".join(f"mount --bind /dev/null {lib}" for lib in _loader_pythons()) or "true"
-    script = f'{hide} && exec /usr/bin/env -i "$0" "$@"'
-    p = subprocess.run(["unshare", "-rm", "sh", "-c", script, str(native_host), str(plan), str(tmp_path / "o.csv")],
-                       cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    p = host.run_hidden(native_host, plan, tmp_path / "o.csv", cwd=tmp_path, hide=host.machine_pythons())
     assert p.returncode == 2, p.stderr
     (line,) = fatal_lines(p.stderr)
     for text in ("found no CPython 3.10 or newer shared library", f"{fmi_status.PYTHON_ENV} is not set",

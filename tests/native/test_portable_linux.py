@@ -132,6 +132,23 @@ def test_portable_fmu_loaded_and_unloaded_100_times_with_no_python(built_portabl
 
 @pytest.mark.long
 @needs_hiding
+@pytest.mark.parametrize("model", MODELS)
+def test_the_fmi_state_table_with_no_python(built_portable, tmp_path, model):
+    """Every FMI function in every state (tests/native/fmi_states_host.c), with no Python on
+    the machine: the same statuses, messages and states as the table wants (FMU states got,
+    set, serialized and read back in the bundled runtime)."""
+    from tests.native import test_fmi_states_native as states
+
+    states_host = states.compile_host(tmp_path / "fmi_states_host")
+    plan = states.plan(built_portable[model], tmp_path / "fmu", tmp_path / "plan.txt")
+    p = host.run_hidden(states_host, plan, cwd=tmp_path, hide=hidden())
+    assert p.returncode == 0, (p.stderr[-3000:], p.stdout[-3000:])
+    wrong = states.table_problems(p.stdout)
+    assert not wrong, "\n".join(wrong)
+
+
+@pytest.mark.long
+@needs_hiding
 def test_a_hostile_python_environment_does_not_reach_the_bundled_runtime(built_portable, native_host, tmp_path):
     """PYTHONHOME names another CPython's installation, PYTHONPATH a folder whose json,
     encodings and sitecustomize modules fail, the user's site-packages (HOME) a usercustomize

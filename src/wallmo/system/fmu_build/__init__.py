@@ -6,7 +6,8 @@
 * :mod:`.loaders`: the slaves and the bundled core imported in the build's process.
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
 * :mod:`.ssd`: ssp/ generated from the slaves and the scenarios; the SSP archive packed.
-* :mod:`.runtime`: the CPython runtime a portable FMU carries.
+* :mod:`.runtime`: the CPython runtime a portable FMU carries (:mod:`.runtime_linux`, with
+  :mod:`.runtime_imports`, the part of the standard library it needs).
 * :mod:`.incremental`: build_fmu and build_all, deterministic and incremental.
 
 The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp`.

@@ -4,8 +4,7 @@ In a fresh ``python -I -S`` of the build's Python (no site: the bundled runtime 
 same way) the FMUs' staged Python code is put on the path (the three slave scripts, the shared
 helpers under their private name, every bundled core module, pythonfmu's package as each FMU
 carries it) and imported, and so is every module that code names in an import statement
-anywhere (inside functions too: a lifecycle's late imports, such as pickle for a serialized
-state).  What the process then has loaded is the cut: the modules CPython imports to start,
+anywhere (inside functions too: the imports a lifecycle makes late).  What the process then has loaded is the cut: the modules CPython imports to start,
 those the FMUs import, and what those import when they load, plus the whole ``encodings``
 package (the host's locale picks the codec at start-up).  Only files of the standard library
 count (the FMUs' own code is in their resources/).  An extension module (lib-dynload) is kept
