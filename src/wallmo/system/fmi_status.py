@@ -13,8 +13,9 @@ renamed ``<model>_pythonfmu.so``, and, built for Windows, as
 
 pythonfmu's library does not link libpython, so outside a Python process it
 cannot load.  The front end first makes a CPython shared library's symbols
-available (the host's interpreter, the one ``WALLMO_PYTHON_LIBRARY`` names, the
-one that built the FMU, then the standard names; see the C file).  The build
+available (the host's interpreter, the one ``WALLMO_PYTHON_LIBRARY`` names, a
+portable FMU's own in LINUX_RUNTIME, the one that built the FMU, then the standard
+names; see the C file).  The build
 records the building interpreter's shared library (:func:`build_python_library`)
 in ``resources/wallmo_python_library.txt``.
 
