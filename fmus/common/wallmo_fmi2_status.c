@@ -694,14 +694,15 @@ static int find_private_python(struct dl_phdr_info *info, size_t size, void *dat
 
 /* One lock for the whole process around finding and starting Python: each FMU has its own copy
    of this library (and a portable one its own copy of CPython), so a static mutex is not
-   shared; a flock on the process's executable file is (flock locks conflict between open
-   files, even in one process).  -1 if it cannot be had (no /proc): start_python then locks the
-   Python library's file, as before there were bundled runtimes. */
+   shared; a flock on the process's own /proc/self/stat is (flock locks conflict between open
+   files, even in one process, and each process has its own such file, so other processes never
+   wait).  -1 if it cannot be had (no /proc): start_python then locks the Python library's file,
+   as before there were bundled runtimes. */
 static int process_lock = -1;
 
 static void lock_process(void)
 {
-    process_lock = open("/proc/self/exe", O_RDONLY | O_CLOEXEC);
+    process_lock = open("/proc/self/stat", O_RDONLY | O_CLOEXEC);
     if (process_lock >= 0 && flock(process_lock, LOCK_EX) != 0) {
         close(process_lock);
         process_lock = -1;
