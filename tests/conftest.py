@@ -32,8 +32,9 @@ def built_windows(tmp_path_factory, worker_id) -> dict[str, Path]:
 
 @pytest.fixture(scope="session")
 def built_portable(tmp_path_factory, worker_id) -> dict[str, Path]:
-    """As :func:`built`, a portable build: both front ends and each platform's bundled
-    CPython runtime, no build-machine Python path (``build_all(..., portable=True)``)."""
+    """As :func:`built`, a portable build: both front ends, each platform's CPython runtime
+    bundled, nothing of the build machine recorded (the Windows front end is compiled by zig:
+    minutes the first time on a machine)."""
     out = shared_folder(tmp_path_factory, worker_id) / "fmu_build_portable"
     return fmu_build.build_all(out, sync_sources=False, portable=True)
 

@@ -25,12 +25,15 @@ WORDS = {INSTANTIATED: "instantiated", INIT: "init", STEP: "step", TERMINATED: "
 STATE_OF = {w: s for s, w in WORDS.items()}
 
 
+def compile_host(dest: Path) -> Path:
+    """The host compiled with the build's C compiler (it links no Python)."""
+    return fmi_status.compile_c(SOURCE, dest, flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"),
+                                libs=("-ldl",), headers=native.headers())
+
+
 @pytest.fixture(scope="module")
 def host(tmp_path_factory) -> Path:
-    """The host compiled with the build's C compiler (it links no Python)."""
-    return fmi_status.compile_c(SOURCE, tmp_path_factory.mktemp("native") / "fmi_states_host",
-                                flags=("-std=c99", "-O2", "-Wall", "-Wextra", "-Werror"), libs=("-ldl",),
-                                headers=native.headers())
+    return compile_host(tmp_path_factory.mktemp("native") / "fmi_states_host")
 
 
 def plan(fmu: Path, folder: Path, path: Path) -> Path:

@@ -1,6 +1,7 @@
 /* A native FMI 2.0 co-simulation host, as C and C++ masters are: no Python of its own.
 
-       wallmo_host [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]
+       wallmo_host [--threads] [--repeat N] [--times] [--python LIBRARY | --private-python LIBRARY]
+                   PLAN OUT [PLAN OUT ...]
 
    Each PLAN (a text file written by the tests from the FMUs' modelDescription.xml and the
    SSD; the FMUs already unzipped) says which FMUs to load, their parameters, how to step
@@ -13,7 +14,9 @@
    long each FMU's load and fmi2Instantiate took, as "times ID load S instantiate S cpu S" (wall
    times, then the process's CPU time during fmi2Instantiate).  With --python it first loads the
    CPython shared library LIBRARY and starts its interpreter, as a program that embeds Python
-   does, and says "host started CPython VERSION".
+   does, and says "host started CPython VERSION".  --private-python (Linux) does the same with
+   LIBRARY loaded RTLD_LOCAL, as an application that embeds a Python of its own without
+   exporting its symbols to the libraries it loads.
 
    Plan lines (whitespace-separated; '#' starts a comment):
        fmu ID MODEL_IDENTIFIER GUID INSTANCE_NAME UNZIP_FOLDER
@@ -61,7 +64,11 @@ typedef int Thread; /* no threads */
 static int lib_still_loaded(const char *path) { return GetModuleHandleA(path) != NULL; }
 
 /* A CPython shared library for --python, its own DLLs (vcruntime140.dll) looked for beside it. */
-static void *python_open(const char *path) { return LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH); }
+static void *python_open(const char *path, int private)
+{
+    (void)private;
+    return LoadLibraryExA(path, NULL, LOAD_WITH_ALTERED_SEARCH_PATH);
+}
 
 /* A monotonic clock, s. */
 static double now(void)
@@ -84,7 +91,11 @@ static double cpu_now(void)
 #else
 typedef pthread_t Thread;
 
-static void *python_open(const char *path) { return dlopen(path, RTLD_NOW | RTLD_GLOBAL); }
+/* private: RTLD_LOCAL, the symbols not shown to the libraries loaded later. */
+static void *python_open(const char *path, int private)
+{
+    return dlopen(path, RTLD_NOW | (private ? RTLD_LOCAL : RTLD_GLOBAL));
+}
 
 static int lib_still_loaded(const char *path)
 {
@@ -571,9 +582,9 @@ static void *job(void *arg)
 
 /* --python: load the CPython at path and start it as an embedding program does (no signal
    handlers, the GIL released for the FMUs); 0, else -1 having said why. */
-static int start_host_python(const char *path)
+static int start_host_python(const char *path, int private)
 {
-    void *lib = python_open(path);
+    void *lib = python_open(path, private);
     if (!lib) {
         say("cannot load %s: %s", path, lib_error());
         return -1;
@@ -598,6 +609,7 @@ int main(int argc, char **argv)
 {
     int threads = 0, a = 1;
     const char *python = NULL;
+    int private = 0;
     for (; a < argc && strncmp(argv[a], "--", 2) == 0; a++) {
         if (strcmp(argv[a], "--threads") == 0)
             threads = 1;
@@ -607,12 +619,19 @@ int main(int argc, char **argv)
             times = 1;
         else if (strcmp(argv[a], "--python") == 0 && a + 1 < argc)
             python = argv[++a];
+#ifndef _WIN32
+        else if (strcmp(argv[a], "--private-python") == 0 && a + 1 < argc) {
+            python = argv[++a];
+            private = 1;
+        }
+#endif
         else
             break;
     }
     int nplans = (argc - a) / 2;
     if (nplans < 1 || (argc - a) % 2 != 0 || repeat < 1) {
-        say("usage: %s [--threads] [--repeat N] [--times] [--python LIBRARY] PLAN OUT [PLAN OUT ...]", argv[0]);
+        say("usage: %s [--threads] [--repeat N] [--times] [--python LIBRARY | --private-python LIBRARY] "
+            "PLAN OUT [PLAN OUT ...]", argv[0]);
         return 1;
     }
 #ifdef _WIN32
@@ -621,7 +640,7 @@ int main(int argc, char **argv)
         return 1;
     }
 #endif
-    if (python && start_host_python(python) != 0)
+    if (python && start_host_python(python, private) != 0)
         return 2;
     Plan *plans = calloc((size_t)nplans, sizeof *plans);
     Thread *ids = calloc((size_t)nplans, sizeof *ids);

@@ -13,8 +13,9 @@ renamed ``<model>_pythonfmu.so``, and, built for Windows, as
 
 pythonfmu's library does not link libpython, so outside a Python process it
 cannot load.  The front end first makes a CPython shared library's symbols
-available (the host's interpreter, the one ``WALLMO_PYTHON_LIBRARY`` names, the
-one that built the FMU, then the standard names; see the C file).  The build
+available (the host's interpreter, the one ``WALLMO_PYTHON_LIBRARY`` names, a
+portable FMU's own in LINUX_RUNTIME, the one that built the FMU, then the standard
+names; see the C file).  The build
 records the building interpreter's shared library (:func:`build_python_library`)
 in ``resources/wallmo_python_library.txt``.
 
@@ -71,9 +72,13 @@ RUNTIME_FOLDER_WIN64 = "python"
 RECORDED_PYTHON = "resources/wallmo_python_library.txt"
 #: Environment variable naming the CPython shared library an FMU uses (PYTHON_ENV in the C file).
 PYTHON_ENV = "WALLMO_PYTHON_LIBRARY"
+#: A portable FMU's bundled CPython runtime for Linux, relative to the FMU's root folder
+#: (LINUX_RUNTIME in the C file; fmu_build.runtime_linux makes it).
+LINUX_RUNTIME = "binaries/linux64/runtime"
 #: The names above that the C file defines too (``#define NAME "value"``): compile_library
 #: refuses a front end whose value differs (c_constant_problems).
-SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV", "RUNTIME_FOLDER_WIN64")
+SHARED_WITH_C = ("INNER_SUFFIX", "INNER_SUFFIX_WIN64", "RECORDED_PYTHON", "PYTHON_ENV", "RUNTIME_FOLDER_WIN64",
+                 "LINUX_RUNTIME")
 #: zig's target: x86-64 Linux with glibc 2.17 (zig links against its own stubs of that
 #: version, so the binary neither depends on the build machine's glibc nor needs a newer one).
 ZIG_TARGET = "x86_64-linux-gnu.2.17"
