@@ -18,11 +18,16 @@ from wallmo.system import fmu_build
 from wallmo.system import ssp as ssp_module
 
 MODELS = tuple(fmu_build.SLAVES)
+#: The builds the checkers judge: the default one, and the portable one that is given to other
+#: tools (its bundled runtimes and the Windows front end compiled by zig: a long test).
+BUILDS = (pytest.param("built", id="default"), pytest.param("built_portable", id="portable", marks=pytest.mark.long))
 
 
+@pytest.mark.parametrize("build", BUILDS)
 @pytest.mark.parametrize("model", MODELS)
-def test_fmu_validates(built, model):
-    assert validate_fmu(str(built[model])) == []
+def test_fmu_validates(request, build, model):
+    fmu = request.getfixturevalue(build)[model]
+    assert validate_fmu(str(fmu)) == []
 
 
 def fmutool(*args: str) -> subprocess.CompletedProcess:
@@ -32,10 +37,11 @@ def fmutool(*args: str) -> subprocess.CompletedProcess:
                           timeout=600)
 
 
+@pytest.mark.parametrize("build", BUILDS)
 @pytest.mark.parametrize("model", MODELS)
-def test_fmutool_check_finds_no_error(built, model):
+def test_fmutool_check_finds_no_error(request, build, model):
     """fmu-manipulation-toolbox's checker (XSD conformity and FMI 2.0 semantics), as a user runs it."""
-    p = fmutool("-input", str(built[model]), "-check")
+    p = fmutool("-input", str(request.getfixturevalue(build)[model]), "-check")
     log = p.stdout + p.stderr
     assert p.returncode == 0, log
     assert "This FMU seems to be compliant with FMI-2.0" in log and "No semantic error" in log, log
