@@ -23,7 +23,7 @@ from fmpy.util import read_csv
 from tests.native import host
 from tests.native.test_native_host import fatal_lines, max_diff
 from wallmo.system import fmi_status, fmu_build, reference
-from wallmo.system.fmu_build import runtime_imports, runtime_linux
+from wallmo.system.fmu_build import runtime_linux, runtime_linux_stdlib
 from wallmo.system.run import run_fmpy
 
 MODELS = tuple(fmu_build.SLAVES)
@@ -61,8 +61,8 @@ def test_the_runtime_needs_only_what_it_carries_and_glibc():
     library = fmi_status.build_python_library()
     if library is None:
         pytest.skip("this Python has no shared library")
-    assert set(runtime_imports.needed_libraries(library)) <= runtime_imports.GLIBC_LIBRARIES
-    assert {"libstdc++.so.6", "libgcc_s.so.1"} <= set(runtime_imports.needed_libraries(runtime_linux.pythonfmu_library()))
+    assert set(runtime_linux_stdlib.needed_libraries(library)) <= runtime_linux_stdlib.GLIBC_LIBRARIES
+    assert {"libstdc++.so.6", "libgcc_s.so.1"} <= set(runtime_linux_stdlib.needed_libraries(runtime_linux.pythonfmu_library()))
     assert {"libstdc++.so.6", "libgcc_s.so.1"} <= set(runtime_linux.dependencies([runtime_linux.pythonfmu_library()]))
 
 

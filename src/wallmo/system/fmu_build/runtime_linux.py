@@ -5,11 +5,11 @@
   as strings; and in the extension modules, the folder CPython was compiled in) overwritten by
   a neutral path of the same length: the front end always sets the runtime's
   home and module path itself, so the prefix is never used;
-* ``python3N.zip``: the standard library cut to what the FMUs import (:mod:`.runtime_imports`),
+* ``python3N.zip``: the standard library cut to what the FMUs import (:mod:`.runtime_linux_stdlib`),
   as bytecode (.pyc, hash-based and unchecked: deterministic bytes, no source needed);
 * ``lib-dynload/``: the extension modules of that cut;
 * ``deps/``: the libraries besides glibc that these and pythonfmu's library need (libstdc++,
-  libgcc_s, zlib), which the front end loads only where the system has none of that name.
+  libgcc_s, zlib, libuuid), which the front end loads only where the system has none of that name.
 
 The front end (fmus/common/wallmo_fmi2_status.c) finds it from its own path.  CPython's
 licence goes into the FMU as LICENSE_ENTRY, and the system package's copyright file of each
@@ -32,7 +32,7 @@ import zipfile
 from pathlib import Path
 
 from .. import fmi_status
-from .runtime_imports import GLIBC_LIBRARIES, needed_libraries, stdlib_cut, stdlib_dir
+from .runtime_linux_stdlib import GLIBC_LIBRARIES, stdlib_cut, stdlib_dir
 
 #: The runtime's folder in the FMU (the front end's LINUX_RUNTIME).
 RUNTIME_DIR = fmi_status.LINUX_RUNTIME

@@ -4,8 +4,7 @@ Layout (RUNTIME_DIR, beside the front end ``<model>.dll`` and pythonfmu's ``<mod
 
 * ``python311.dll``, ``python3.dll`` (the stable-ABI forwarder pythonfmu's DLL imports);
 * ``python311.zip``: the standard library's compiled modules that the bundle imports
-  (:mod:`.stdlib_cut`, from the slaves, their helpers, the bundled core and pythonfmu),
-  plus the ``encodings`` package (CPython looks codecs up by name);
+  (:mod:`.stdlib_cut`, which also says what is left out and why);
 * the extension modules (``.pyd``) among those imports, and the DLLs they link;
 * ``vcruntime140.dll``, ``vcruntime140_1.dll`` and ``msvcp140.dll``: Microsoft's C++ runtime,
   which pythonfmu's DLL links (the front end loads them from here before it);
@@ -27,21 +26,14 @@ import zipfile
 from pathlib import Path
 
 from .. import fmi_status
-from .bundle import core_files, digest, module_name
+from .bundle import digest
 from .python_embed import EMBED_DLL, EMBED_RELEASE, MSVC_RUNTIME, embeddable_python, msvc_runtime
-from .sources import SLAVES, SUPPORT
-from .stdlib_cut import Module, imported_modules
+from .stdlib_cut import Module, bundle_modules
 
 #: The runtime's folder in the FMU (RUNTIME_FOLDER_WIN64 in the C front end, beside it).
 RUNTIME_DIR = f"binaries/win64/{fmi_status.RUNTIME_FOLDER_WIN64}"
 #: Microsoft's C++ runtime DLLs that pythonfmu's DLL and CPython link, from msvc-runtime.
 MSVC_DLLS = ("msvcp140.dll", "vcruntime140.dll", "vcruntime140_1.dll")
-#: Extension modules the bundle's imports reach but no FMU uses, left out: their DLLs are
-#: OpenSSL's 6 MB, and the modules that import them fall back without them (hashlib to
-#: CPython's built-in hashes; urllib.request, reached through xml.dom, to no https).
-LEFT_OUT = frozenset({"_ssl", "_hashlib"})
-#: Packages CPython imports by computed names, kept whole.
-WHOLE_PACKAGES = ("encodings",)
 #: A fixed timestamp for the cut zip's entries (deterministic bytes).
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
@@ -77,20 +69,6 @@ def _library(zip_bytes: bytes, extensions: set[str]) -> dict[str, tuple[str, Mod
     return out
 
 
-def _roots() -> list[tuple[str, Module]]:
-    """The bundle's own modules: slaves, their helpers, the core, pythonfmu."""
-    import pythonfmu        # here, not at the top: only a portable build needs it
-
-    roots = [(path.stem, Module(path.read_bytes(), False)) for path in (*SLAVES.values(), SUPPORT)]
-    for rel, data in core_files():
-        name = ".".join(filter(None, ["_wallmo_core", module_name(rel)]))
-        roots.append((name, Module(data, rel.endswith("__init__.py"))))
-    for path in sorted(Path(pythonfmu.__file__).parent.glob("*.py")):
-        name = "pythonfmu" if path.stem == "__init__" else f"pythonfmu.{path.stem}"
-        roots.append((name, Module(path.read_bytes(), path.stem == "__init__")))
-    return roots
-
-
 def stdlib_zip(members: dict[str, bytes]) -> bytes:
     """A zip of ``members`` (name -> bytes), sorted, deflated, with fixed timestamps."""
     buf = io.BytesIO()
@@ -110,11 +88,7 @@ def _entries() -> tuple[tuple[str, bytes], ...]:
     stem = _stem()
     zip_bytes = (folder / f"{stem}.zip").read_bytes()
     library = _library(zip_bytes, {p.name for p in folder.glob("*.pyd")})
-    roots = _roots() + [(name, module) for name, (_, module) in library.items()
-                        if name.split(".")[0] in WHOLE_PACKAGES]
-    used = imported_modules(roots, lambda name: library[name][1] if name in library and name not in LEFT_OUT
-                            else None)
-    used |= {name for name, _ in roots if name in library}
+    used = bundle_modules({name: module for name, (_, module) in library.items()})
     with zipfile.ZipFile(io.BytesIO(zip_bytes)) as z:
         members = {library[n][0]: z.read(library[n][0]) for n in used if library[n][0].endswith(".pyc")}
     pyds = sorted(library[n][0] for n in used if library[n][0].endswith(".pyd"))
