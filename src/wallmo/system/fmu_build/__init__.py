@@ -7,8 +7,9 @@
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
 * :mod:`.ssd`: ssp/ generated from the slaves and the scenarios; the SSP archive packed.
 * :mod:`.runtime`: the CPython runtime a portable FMU carries, one module per platform
-  (:mod:`.runtime_linux`, :mod:`.runtime_windows`); :mod:`.runtime_imports` and :mod:`.stdlib_cut`
-  find the standard library modules the bundle imports, :mod:`.python_embed` downloads and caches
+  (:mod:`.runtime_linux`, :mod:`.runtime_windows`); :mod:`.stdlib_cut` finds the standard
+  library modules the bundle imports, for both (:mod:`.runtime_linux_stdlib` gives it the build's
+  library), :mod:`.python_embed` downloads and caches
   the Windows embeddable CPython and Microsoft's C++ runtime.
 * :mod:`.documentation`: an FMU's documentation/index.html, its readme as HTML.
 * :mod:`.incremental`: build_fmu and build_all, deterministic and incremental.

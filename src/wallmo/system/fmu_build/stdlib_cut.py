@@ -15,8 +15,8 @@ calls (directly or through each other), are not followed: no import of the modul
 ``_test_generator`` statistics and decimal).  Every other import counts, called or not, which
 over-approximates a run (bytes, never a missing module).  Optional imports (in a ``try`` that
 catches ImportError) count too: the library runs without them, but maybe badly (uuid without
-``_uuid`` runs ``ipconfig /all`` on Windows, ``ip link`` on Linux, in the host's process for
-pythonfmu's uuid1() in every instantiation).  LEFT_OUT is the one list of modules left out on
+``_uuid`` runs ``ipconfig /all`` on Windows, ``ip link`` on Linux, in the host's process, for
+the first uuid1() of each process: pythonfmu's first instantiation).  LEFT_OUT is the one list of modules left out on
 purpose, each with its reason.  Imports by a computed name are invisible here: what CPython
 itself imports that way (the codecs of ``encodings``) is taken whole (WHOLE_PACKAGES).
 """
