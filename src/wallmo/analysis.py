@@ -106,6 +106,27 @@ def result_table(r: np.ndarray, p: RobotParams = DEFAULT) -> np.ndarray:
     return out
 
 
+def reported(r: np.ndarray, field: str) -> bool:
+    """Whether the result holds ``field``: a substitute controller may output no reference (a
+    field of :data:`REFERENCE_FIELDS` that is NaN on every row is one it does not report)."""
+    return field not in REFERENCE_FIELDS or not bool(np.all(np.isnan(np.asarray(r[field], float))))
+
+
+def nan_values(r: np.ndarray) -> int:
+    """Number of non-finite values in the result's floating-point columns that it reports
+    (:func:`reported`)."""
+    return int(sum(np.count_nonzero(~np.isfinite(r[f])) for f in r.dtype.names
+                   if r.dtype[f].kind == "f" and reported(r, f)))
+
+
+def max_error(err: np.ndarray, r: np.ndarray) -> float:
+    """The largest finite value of a path error column of ``r`` [as ``err``]; 0.0 on a run too
+    short to have a reference, NaN ("not reported") if the controller reports none."""
+    if np.any(np.isfinite(err)):
+        return float(np.nanmax(err))
+    return 0.0 if all(reported(r, f) for f in REFERENCE_FIELDS) else math.nan
+
+
 def time_to_reach(r: np.ndarray, field: str, delta: float) -> float:
     """First time [s] at which ``field`` has moved by ``delta`` from its start (inf if never)."""
     v = np.asarray(r[field], float)
@@ -128,8 +149,8 @@ def summary(r: np.ndarray, targets: dict[str, float] | None = None,
     mode = active_mode(r)
     out: dict[str, Any] = {
         "duration_s": float(t[-1]),
-        "max_path_error_mm": float(np.nanmax(pos)) * 1e3 if np.any(np.isfinite(pos)) else 0.0,
-        "max_angle_error_mrad": float(np.nanmax(ang)) * 1e3 if np.any(np.isfinite(ang)) else 0.0,
+        "max_path_error_mm": max_error(pos, r) * 1e3,
+        "max_angle_error_mrad": max_error(ang, r) * 1e3,
         "leader_switches": leader_switches(r),
         "max_switches_per_s": max_switches_per_s(r),
         "moving_time_s": float(np.count_nonzero(np.abs(r["s_dot"]) > 0) * h),
@@ -144,8 +165,7 @@ def summary(r: np.ndarray, targets: dict[str, float] | None = None,
             name = m.label
             out[f"{name}_path_error_mm"] = float(np.max(pos[sel])) * 1e3
             out[f"{name}_angle_error_mrad"] = float(np.max(ang[sel])) * 1e3
-    out["nan_values"] = int(sum(np.count_nonzero(~np.isfinite(r[f])) for f in r.dtype.names
-                                if r.dtype[f].kind == "f"))
+    out["nan_values"] = nan_values(r)
     if targets:
         end = r[-1]
         if "rail_x" in targets and "seat_y" in targets:

@@ -266,9 +266,9 @@ def end_stop_time(result: Result | np.ndarray) -> float:
 
 
 def nan_values(result: Result | np.ndarray) -> int:
-    """Number of non-finite values in the result's floating-point columns."""
-    data = _data(result)
-    return int(sum(np.count_nonzero(~np.isfinite(data[f])) for f in data.dtype.names if data.dtype[f].kind == "f"))
+    """Number of non-finite values in the result's floating-point columns (a substitute
+    controller's reference that it does not output is not counted: see analysis.reported)."""
+    return analysis.nan_values(_data(result))
 
 
 # -- provenance and summary.json -------------------------------------------------------

@@ -78,12 +78,19 @@ def format_summary(summaries: dict[str, dict[str, Any]], scenario: str) -> str:
     rows = [(label.format(scenario=scenario), [summaries[n].get(key) for n in names])
             for key, label in SUMMARY_ROWS if any(key in summaries[n] for n in names)]
     w0 = max(len(r[0]) for r in rows)
-    widths = [max(len(n), *(len(table_cell(r[1][k])) for r in rows)) for k, n in enumerate(names)]
+    widths = [max(len(n), *(len(summary_cell(r[1][k])) for r in rows)) for k, n in enumerate(names)]
     lines = [" " * w0 + "  " + "  ".join(n.rjust(w) for n, w in zip(names, widths))]
     for label, vals in rows:
-        lines.append(label.ljust(w0) + "  " + "  ".join(
-            ("-" if v is None else table_cell(v)).rjust(w) for v, w in zip(vals, widths)))
+        lines.append(label.ljust(w0) + "  " + "  ".join(summary_cell(v).rjust(w) for v, w in zip(vals, widths)))
     return "\n".join(lines)
+
+
+def summary_cell(v: Any) -> str:
+    """A figure of merit as a cell of :func:`format_summary`: "-" for one the run has not, "not
+    reported" for NaN (the path error of a controller that outputs no reference)."""
+    if v is None:
+        return "-"
+    return "not reported" if isinstance(v, float) and math.isnan(v) else table_cell(v)
 
 
 def parse_value(text: str) -> Any:
@@ -334,8 +341,10 @@ def cmd_check(args: argparse.Namespace) -> int:
                 print(p)
             for w in fit.warnings:
                 print(f"warning: {w}")
-            warned = (f", {len(fit.warnings)} warning(s) (`wallmo fmu add-units {fmu} --as {comp}` adds "
-                      "the SSD's units; --strict makes them problems)" if fit.warnings else "")
+            warned = f", {len(fit.warnings)} warning(s)" if fit.warnings else ""
+            if fit.units_not_declared:
+                warned += (f" (`wallmo fmu add-units {fmu} --as {comp}` adds the SSD's units; --strict makes "
+                           "a unit not declared a problem)")
             print(f"{fmu}: {len(fit.problems)} problem(s) as the {comp} in scenario {args.scenario}{warned}")
             problems += fit.problems
     return 1 if problems else 0

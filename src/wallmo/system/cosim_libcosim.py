@@ -37,6 +37,7 @@ from . import interrupts
 from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, exception_said, finish_run,
                   fmu_error, prepare_run, ssp_with_profile)
 from .ssp import COMPONENTS, bound_values, fmu_variables, rebind_ssp
+from .substitute import OPTIONAL_CONNECTORS
 from .text import one_line
 
 NS_PER_S = 1_000_000_000
@@ -181,13 +182,19 @@ def _simulate(ex, observer, n: int, step: float,
             for comp, i in slaves.items()}
     readers = {0: observer.last_real_values, 1: observer.last_integer_values, 3: observer.last_boolean_values}
     groups: dict[tuple[str, int], list[tuple[str, int]]] = {}
+    absent = []
     for field, (comp, var) in SOURCES.items():
-        if comp not in refs or var not in refs[comp]:
+        if comp in refs and var in refs[comp]:
+            ref, kind = refs[comp][var]
+            groups.setdefault((comp, kind), []).append((field, ref))
+        elif (comp, var) in OPTIONAL_CONNECTORS:       # a substitute without it
+            absent.append(field)
+        else:
             raise RunError(f"libcosim's {comp} has no variable {var}: is the SSP a WallMo SSP?")
-        ref, kind = refs[comp][var]
-        groups.setdefault((comp, kind), []).append((field, ref))
     data = np.zeros(n, DTYPE)
     data["time"] = communication_points(n, step)
+    for field in absent:
+        data[field] = np.nan
     for k in range(n):
         if not ex.step():
             return data, k

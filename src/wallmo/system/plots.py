@@ -1,6 +1,7 @@
 """Plots in the style of the paper's Figs. 8, 9 and 11 (matplotlib, written as PNG)."""
 from __future__ import annotations
 
+import math
 import os
 from typing import Mapping
 
@@ -11,7 +12,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.ticker import LogFormatterSciNotation  # noqa: E402
 
-from ..analysis import path_error, valid_rows  # noqa: E402
+from ..analysis import max_error, path_error, valid_rows  # noqa: E402
 from ..params import DEFAULT, JOINT_EFFORT_UNITS, JOINT_UNITS  # noqa: E402
 from ..scenarios import POSITION_TOLERANCE  # noqa: E402
 
@@ -61,6 +62,13 @@ def _error_axis(ax, unit: str, tolerance: float | None = None) -> None:
     ax.set_ylim(max(lo, ERROR_FLOOR), max(hi, 2 * (tolerance or 0)))
 
 
+def _largest(err: np.ndarray, r: np.ndarray, unit: str) -> str:
+    """"max 1.23 mm" of a path error column [m or rad] of ``r`` shown in milli-``unit``, or "no
+    reference reported" for a controller that outputs none."""
+    m = max_error(err, r)
+    return "no reference reported" if math.isnan(m) else f"max {m * 1e3:.3g} {unit}"
+
+
 def _positive(v: np.ndarray) -> np.ndarray:
     """``v`` with zeros as NaN: a log axis cannot draw 0 (no error at all)."""
     return np.where(v > 0, v, np.nan)
@@ -80,8 +88,8 @@ def plot_tracking(runs: Mapping[str, np.ndarray], path: str, title: str = "") ->
             ax.plot(t, r[f], "-", color=c, lw=1.5, alpha=0.8, label=f"{f} ({name})")
             ax.set_ylabel(f"{f} [{unit}]")
         pos, ang = path_error(r)
-        axes[3].plot(t, _positive(pos * 1e3), color=c, label=f"{name}: max {np.nanmax(pos, initial=0) * 1e3:.3g} mm")
-        axes[4].plot(t, _positive(ang * 1e3), color=c, label=f"{name}: max {np.nanmax(ang, initial=0) * 1e3:.3g} mrad")
+        axes[3].plot(t, _positive(pos * 1e3), color=c, label=f"{name}: {_largest(pos, r, 'mm')}")
+        axes[4].plot(t, _positive(ang * 1e3), color=c, label=f"{name}: {_largest(ang, r, 'mrad')}")
         axes[5].plot(t, r["s_dot"], color=c, label=name)
     axes[3].set_ylabel("position error [mm]")
     _error_axis(axes[3], "mm", TOLERANCE_MM)
@@ -146,9 +154,7 @@ def plot_compare(runs: Mapping[str, np.ndarray], path: str, title: str = "", p=D
         pos, ang = path_error(r, p)
         ax[1].plot(t, _positive(pos * 1e3), color=c, label="position [mm]")
         ax[1].axhline(TOLERANCE_MM, color="k", ls="--", lw=0.8, label=f"{TOLERANCE_MM:g} mm")
-        own = float(np.nanmax(pos, initial=0.0)) * 1e3
-        ax[1].set_title(f"max {own:.3g} mm, {float(np.nanmax(ang, initial=0.0)) * 1e3:.3g} mrad",
-                        fontsize=8)
+        ax[1].set_title(", ".join(dict.fromkeys((_largest(pos, r, "mm"), _largest(ang, r, "mrad")))), fontsize=8)
         ax[2].plot(t, r["s_dot"], color=c)
         for k, i in enumerate(joints):
             ax[3].plot(t, r[f"tau{i}"] / p.tau_max[i - 1], color=f"C{k}", lw=1,

@@ -107,9 +107,12 @@ def align_fmpy(raw: np.ndarray, step: float) -> np.ndarray:
     names = set(raw.dtype.names)
     for f, (comp, var) in SOURCES.items():
         key = f"{comp}.{var}"
-        if key not in names:
+        if key in names:
+            out[f] = raw[key]
+        elif (comp, var) in substitute.OPTIONAL_CONNECTORS:    # a substitute without it
+            out[f] = np.nan
+        else:
             raise RunError(f"fmpy's result has no column {key}: is the SSP a WallMo SSP?")
-        out[f] = raw[key]
     return out
 
 

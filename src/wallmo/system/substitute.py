@@ -5,11 +5,13 @@ component exists in the candidate with the same causality, type and unit (the
 SSD's unit, else the unit of our FMU's variable), and every parameter the run
 sets on the component exists as a parameter or input of the same type and
 within the candidate's range.  Extra variables are allowed: the SSD does not
-name them, so no master touches them and they keep their start values.
+name them, so no master touches them and they keep their start values.  The
+connectors of :data:`OPTIONAL_CONNECTORS` may be missing (a warning).
 
 The run then uses a copy of the SSP whose archive member of that component
-(``resources/<Model>.fmu``) holds the candidate's bytes; the SSD is unchanged,
-so both masters see the same system with the component swapped.
+(``resources/<Model>.fmu``) holds the candidate's bytes, and whose SSD leaves out
+the optional connectors the candidate lacks, so both masters see the same system
+with the component swapped.
 """
 from __future__ import annotations
 
@@ -18,10 +20,16 @@ import zipfile
 from pathlib import Path
 from typing import Any, Mapping, NamedTuple
 
-from .ssp import (COMPONENTS, MODEL_DESCRIPTION, SSD_NAME, _model_variables, _ssv_value_element, variable_unit,
-                  check_parameters, connector_problem, parse_xml, read_zip, ssd_connectors, unit_not_declared,
-                  write_zip)
+from ..analysis import REFERENCE_FIELDS
+from .ssp import (COMPONENTS, MODEL_DESCRIPTION, NS, SSD_NAME, _model_variables, _ssv_value_element,
+                  variable_unit, check_parameters, connector_problem, parse_xml, read_zip, ssd_connectors,
+                  unit_not_declared, write_zip)
 from .text import error_line, one_line
+
+#: (component, connector) a substitute may lack: the controller's reference, which no other
+#: component reads and no verdict depends on (it is recorded and shown only).  A run without it
+#: records NaN in its place, and the path error against it is then not reported.
+OPTIONAL_CONNECTORS = frozenset(("controller", f) for f in REFERENCE_FIELDS)
 
 
 class SubstitutionError(ValueError):
@@ -78,11 +86,13 @@ def unreadable_fmu(path: str | os.PathLike) -> str | None:
 
 class Fit(NamedTuple):
     """How a candidate fits a component: ``problems`` (mismatches: the run is refused) and
-    ``warnings`` (connectors whose unit the candidate does not declare), one line each, each
-    starting with the FMU's path."""
+    ``warnings`` (connectors whose unit the candidate does not declare, the optional connectors
+    it lacks), one line each, each starting with the FMU's path; ``units_not_declared``: how many
+    of the warnings are a unit not declared (``wallmo fmu add-units`` adds those)."""
 
     problems: list[str]
     warnings: list[str]
+    units_not_declared: int = 0
 
 
 def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathLike,
@@ -98,15 +108,20 @@ def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathL
         candidate = _model_variables(Path(fmu).read_bytes())
     except (OSError, zipfile.BadZipFile, KeyError, ValueError) as e:
         return Fit([f"{fmu}: not a readable FMU: {e}"], [])
-    problems, warnings = [], []
+    problems, warnings, lacking = [], [], []
     for name, kind, type_, unit in connectors(ssp, component):
         v = candidate.get(name)
         problem = connector_problem(kind, type_, unit, v, fmu.name)
         if problem and unit_not_declared(unit, v) and not connector_problem(kind, type_, None, v, fmu.name):
             line = f"{fmu}: connector {component}.{name}: unit not declared (the SSD's is {unit})"
             (problems if strict else warnings).append(line)
+        elif v is None and (component, name) in OPTIONAL_CONNECTORS:
+            lacking.append(name)
         elif problem:
             problems.append(f"{fmu}: connector {component}.{name}: {problem}")
+    units = len(warnings)
+    if lacking:
+        warnings.append(lacking_warning(fmu, component, lacking))
     entries = []
     for key, value in values.items():
         comp, _, var = key.partition(".")
@@ -115,7 +130,16 @@ def interface_report(ssp: str | os.PathLike, component: str, fmu: str | os.PathL
             entries.append((var, kind, text, None))
     found: list[str] = []
     check_parameters(entries, lambda n: (component, n), str(fmu), {component: candidate}, found, set())
-    return Fit(problems + [p.replace(f"({COMPONENTS[component]})", f"({fmu.name})") for p in found], warnings)
+    return Fit(problems + [p.replace(f"({COMPONENTS[component]})", f"({fmu.name})") for p in found], warnings,
+               units)
+
+
+def lacking_warning(fmu: Path, component: str, names: list[str]) -> str:
+    """The one line :func:`interface_report` warns with for the optional connectors ``names``
+    that the candidate of ``component`` lacks (the controller's reference)."""
+    return (f"{fmu}: the {component} outputs no reference ({', '.join(names)}): it runs, and the path "
+            "error against its own reference (path_error_mm, angle_error_mrad, the summary's max path "
+            "and angle error) is not reported; acceptance measures the panel against the scenario's path")
 
 
 def connectors(ssp: str | os.PathLike, component: str) -> list[tuple[str, str | None, str | None, str | None]]:
@@ -161,12 +185,32 @@ def refuse_misfits(ssp: str | os.PathLike, fmus: Mapping[str, Path], values: Map
 
 
 def substituted_ssp(ssp: str | os.PathLike, fmus: Mapping[str, Path], out: str | os.PathLike) -> Path:
-    """A copy of ``ssp`` at ``out`` with each component of ``fmus`` replaced by the candidate."""
+    """A copy of ``ssp`` at ``out`` with each component of ``fmus`` replaced by the candidate,
+    and the optional connectors a candidate lacks left out of the SSD (both masters read every
+    connector the SSD gives a component from its FMU)."""
     entries = read_zip(Path(ssp))
+    lacking = set()
     for comp, path in fmus.items():
         entries[f"resources/{COMPONENTS[comp]}.fmu"] = Path(path).read_bytes()
+        have = _model_variables(entries[f"resources/{COMPONENTS[comp]}.fmu"])
+        lacking |= {(c, name) for c, name in OPTIONAL_CONNECTORS if c == comp and name not in have}
+    if lacking:
+        entries[SSD_NAME] = without_connectors(entries[SSD_NAME], lacking)
     write_zip(Path(out), entries)
     return Path(out)
+
+
+def without_connectors(ssd: bytes, drop: set[tuple[str, str]]) -> bytes:
+    """The SSD ``ssd`` without the connectors ``drop`` ((component, connector)), which no
+    connection reads (:data:`OPTIONAL_CONNECTORS`)."""
+    from lxml import etree
+
+    root = parse_xml(ssd, SSD_NAME)
+    for comp in root.iterfind("ssd:System/ssd:Elements/ssd:Component", NS):
+        for k in comp.iterfind("ssd:Connectors/ssd:Connector", NS):
+            if (comp.get("name"), k.get("name")) in drop:
+                k.getparent().remove(k)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8")
 
 
 #: Parameters that choose one of our components' built-in behaviours: a substitute without
