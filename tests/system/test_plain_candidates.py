@@ -299,3 +299,21 @@ def test_a_candidates_own_exception_reaches_the_user_under_libcosim(built, plain
     assert str(e.value).startswith(f"controller: RuntimeError('{CONTROLLER_MESSAGE}') (raised in doStep); stopped")
     assert e.value.result.provenance["strategies"] == ["RaisingController"]
     assert e.value.result.provenance["components"]["controller"]["file"] == str(plain["raising"])
+
+
+def test_after_a_run_with_a_candidate_fmpys_own_logger_prints_again(built, plain, tmp_path, capfd):
+    """The run gives the candidate a logger through fmpy's native proxy, which holds one logger
+    for the whole process: afterwards an FMU with fmpy's default callbacks logs to stdout again
+    (our joystick's front end says which Python it runs in), not into the finished run's list."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    with pytest.raises(wallmo.RunFailed):
+        wallmo.run("lift", ssp=built["ssp"], fmus={"controller": plain["raising"]})
+    capfd.readouterr()
+    md = read_model_description(str(built["WallMoJoystick"]))
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(built["WallMoJoystick"]), str(tmp_path / "j")),
+                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="joystick")
+    fmu.instantiate(loggingOn=True)
+    fmu.freeInstance()
+    assert "running in the CPython" in capfd.readouterr().out

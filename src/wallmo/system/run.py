@@ -342,13 +342,7 @@ def fmu_logger(log: list[tuple[str, int, str]], instances: set[str]):
     callbacks.logger = fmi2CallbackLoggerTYPE(logger)
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    try:        # fmpy's native proxy formats a message's printf arguments, as its default logger does
-        from ctypes import byref
-
-        from fmpy.logging import addLoggerProxy
-        addLoggerProxy(byref(callbacks))
-    except Exception:           # no proxy for this platform: the messages come unformatted
-        pass
+    proxied = _logger_proxy(callbacks)
 
     class FMU2LoggedSlave(FMU2Slave):      # fmpy finds the FMI functions by the "FMU2" prefix
         def instantiate(self, visible=False, callbacks_=None, loggingOn=False):
@@ -362,6 +356,39 @@ def fmu_logger(log: list[tuple[str, int, str]], instances: set[str]):
         yield log
     finally:
         fmpy_ssp.FMU2Slave = original
+        if proxied:
+            _logger_proxy(_fmpy_default_logger())
+
+
+def _logger_proxy(callbacks) -> bool:
+    """Give ``callbacks`` (fmi2CallbackFunctions) fmpy's native logger proxy, which formats a
+    message's printf arguments as fmpy's default logger does; False if this platform has none
+    (the messages then come unformatted).  The proxy holds one logger for the whole process (the
+    last one given), fmpy's default callbacks' too: :func:`fmu_logger` gives it back fmpy's
+    after its run, else every later FMU with fmpy's default callbacks would log into a stale list."""
+    try:
+        from ctypes import byref
+
+        from fmpy.logging import addLoggerProxy
+        addLoggerProxy(byref(callbacks))
+    except Exception:
+        return False
+    return True
+
+
+#: fmpy's default logger as callbacks for the proxy, made once and kept (the proxy calls it).
+_FMPY_DEFAULT_LOGGER: list = []
+
+
+def _fmpy_default_logger():
+    """fmi2CallbackFunctions whose logger is fmpy's default (it prints the message)."""
+    if not _FMPY_DEFAULT_LOGGER:
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(printLogMessage)
+        _FMPY_DEFAULT_LOGGER.append(callbacks)
+    return _FMPY_DEFAULT_LOGGER[0]
 
 
 def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "",
