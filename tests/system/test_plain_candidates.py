@@ -308,8 +308,9 @@ def test_after_a_run_with_a_candidate_fmpys_own_logger_prints_again(built, plain
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
-    with pytest.raises(wallmo.RunFailed):
-        wallmo.run("lift", ssp=built["ssp"], fmus={"controller": plain["raising"]})
+    for _ in range(2):          # each run hands the proxy back: the second too
+        with pytest.raises(wallmo.RunFailed):
+            wallmo.run("lift", ssp=built["ssp"], fmus={"controller": plain["raising"]})
     capfd.readouterr()
     md = read_model_description(str(built["WallMoJoystick"]))
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(built["WallMoJoystick"]), str(tmp_path / "j")),

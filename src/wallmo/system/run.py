@@ -376,19 +376,20 @@ def _logger_proxy(callbacks) -> bool:
     return True
 
 
-#: fmpy's default logger as callbacks for the proxy, made once and kept (the proxy calls it).
+#: fmpy's default logger as a C callback, made once and kept: the proxy calls it.
 _FMPY_DEFAULT_LOGGER: list = []
 
 
 def _fmpy_default_logger():
-    """fmi2CallbackFunctions whose logger is fmpy's default (it prints the message)."""
-    if not _FMPY_DEFAULT_LOGGER:
-        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    """New fmi2CallbackFunctions whose logger is fmpy's default (it prints the message); new
+    each time, as the proxy puts itself in the place of the logger it is given."""
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
 
-        callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(printLogMessage)
-        _FMPY_DEFAULT_LOGGER.append(callbacks)
-    return _FMPY_DEFAULT_LOGGER[0]
+    if not _FMPY_DEFAULT_LOGGER:
+        _FMPY_DEFAULT_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = _FMPY_DEFAULT_LOGGER[0]
+    return callbacks
 
 
 def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "",
