@@ -3,6 +3,8 @@ here with pythonfmu's FmuBuilder and no project helper, meeting `wallmo check`, 
 `run` and `compare` (and the API) as that user would."""
 from __future__ import annotations
 
+import gc
+
 import hashlib
 import json
 import re
@@ -299,6 +301,10 @@ def test_a_candidates_own_exception_reaches_the_user_under_libcosim(built, plain
     assert str(e.value).startswith(f"controller: RuntimeError('{CONTROLLER_MESSAGE}') (raised in doStep); stopped")
     assert e.value.result.provenance["strategies"] == ["RaisingController"]
     assert e.value.result.provenance["components"]["controller"]["file"] == str(plain["raising"])
+    # the failed run's execution is destroyed in the run, not later by the garbage collector
+    # (the exception's traceback still holds the run's frames: it crashed the process there)
+    gc.collect()
+    assert not [o for o in gc.get_objects() if type(o).__name__ == "CosimExecution"]
 
 
 def test_after_a_run_with_a_candidate_fmpys_own_logger_prints_again(built, plain, tmp_path, capfd):

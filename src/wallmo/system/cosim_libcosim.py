@@ -100,16 +100,24 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
                 ex = CosimExecution.from_ssp_file(str(run_ssp), step_size=step_ns)
             except AssertionError:
                 raise RunError(f"libcosim cannot load {ssp}: {one_line(get_last_error_message())}") from None
-            data, done = _simulate(ex, CosimObserver.create_last_value(), n, sc.step, progress)
+            # The execution holds the observer by a raw pointer and its FMUs live in tmp: it is
+            # destroyed here, before both, on every path.  Left to the garbage collector (a
+            # failed run's traceback keeps this frame alive), it was destroyed at some later
+            # moment and crashed the process (seen as a segfault in a later test).
+            observer = CosimObserver.create_last_value()
+            try:
+                data, done = _simulate(ex, observer, n, sc.step, progress)
+                last = one_line(get_last_error_message()) if done < n else ""
+            finally:
+                del ex
+                del observer
             if done < n:
                 detail = messages.getvalue().strip().splitlines()
-                last = one_line(get_last_error_message())
                 said = one_line(detail[-1]) if detail else component_said(last)
                 raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
                                data[:done], f"libcosim: {last}",
                                finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data[:done],
                                           messages.getvalue(), fmus, n))
-            del ex
     return finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data, messages.getvalue(),
                       fmus)
 

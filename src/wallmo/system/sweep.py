@@ -202,13 +202,14 @@ def local_client(n_workers: int | None = None):
     from dask.distributed import Client, LocalCluster
 
     n = n_workers or os.cpu_count() or 1
-    # silence_logs: dask's own shutdown races (a heartbeat to a closing scheduler) would print
-    # tracebacks after a good sweep; a case's failure is in its row, a dead worker's too
+    # silence_logs above CRITICAL: dask's own shutdown races (a heartbeat to a closing scheduler
+    # after a good sweep; "Closed comm ... while trying to write", logged CRITICAL, after Ctrl-C)
+    # would print tracebacks; a case's failure is in its row, a dead worker's too
     cluster = None
     try:
         with interrupts.children_ignore_sigint():
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL + 1)
         return Client(cluster)
     except BaseException:               # Ctrl-C while the workers started: they end too
         if cluster is not None:
