@@ -60,7 +60,7 @@ def test_the_runtime_needs_only_what_it_carries_and_glibc():
     glibc's libraries, pythonfmu's library libstdc++ and libgcc_s too."""
     library = fmi_status.build_python_library()
     if library is None:
-        pytest.skip("this Python has no shared library")
+        pytest.skip("this Python is a static build: it has no shared library to bundle or to read")
     assert set(runtime_linux_stdlib.needed_libraries(library)) <= runtime_linux_stdlib.GLIBC_LIBRARIES
     assert {"libstdc++.so.6", "libgcc_s.so.1"} <= set(runtime_linux_stdlib.needed_libraries(runtime_linux.pythonfmu_library()))
     assert {"libstdc++.so.6", "libgcc_s.so.1"} <= set(runtime_linux.dependencies([runtime_linux.pythonfmu_library()]))
@@ -172,9 +172,10 @@ def test_a_hostile_python_environment_does_not_reach_the_bundled_runtime(built_p
     equals_reference(model, tmp_path / "out.csv")
 
 
-def _pyenv_library(minor: int) -> Path | None:
-    found = sorted(Path("/root/.pyenv/versions").glob(f"3.{minor}.*/lib/libpython3.{minor}.so.1.0"))
-    return found[-1] if found else None
+def _machine_library(minor: int) -> Path | None:
+    """A CPython 3.<minor> shared library of this machine (host.machine_pythons), None if none."""
+    found = [p for p in host.machine_pythons() if p.endswith(f"/libpython3.{minor}.so.1.0")]
+    return Path(found[-1]) if found else None
 
 
 @pytest.mark.long
@@ -182,9 +183,10 @@ def test_a_host_with_a_private_newer_python_runs_the_fmu_in_it(built_portable, n
     """A host that loaded and started another CPython (3.12) with RTLD_LOCAL, invisible to the
     FMU's symbol lookups: the FMU runs in that interpreter (made global), not in a second one of
     its own, and reproduces its reference."""
-    library = _pyenv_library(12) if sys.version_info[:2] != (3, 12) else _pyenv_library(13)
+    library = _machine_library(12) if sys.version_info[:2] != (3, 12) else _machine_library(13)
     if library is None:
-        pytest.skip("needs a second CPython 3.10+ shared library on this machine")
+        pytest.skip("needs a second CPython 3.10+ shared library (3.12, or 3.13 beside a 3.12 build); "
+                    "host.machine_pythons() finds none on this machine")
     model = "WallMoJoystick"
     plan = host.alone_plan(model, built_portable[model], tmp_path / model, tmp_path / "plan.txt", logging=True)
     p = host.run(native_host, "--private-python", library, plan, tmp_path / "out.csv", cwd=tmp_path)
@@ -197,9 +199,9 @@ def test_a_host_with_a_private_newer_python_runs_the_fmu_in_it(built_portable, n
 def test_a_host_with_a_private_older_python_gets_one_clear_message(built_portable, native_host, tmp_path):
     """The same with a CPython older than the FMUs need (3.9): NULL from fmi2Instantiate and
     one message naming it, no second interpreter, no crash."""
-    library = _pyenv_library(9)
+    library = _machine_library(9)
     if library is None:
-        pytest.skip("needs a CPython 3.9 shared library on this machine")
+        pytest.skip("needs a CPython 3.9 shared library; host.machine_pythons() finds none on this machine")
     model = "WallMoJoystick"
     plan = host.alone_plan(model, built_portable[model], tmp_path / model, tmp_path / "plan.txt")
     p = host.run(native_host, "--private-python", library, plan, tmp_path / "out.csv", cwd=tmp_path)
