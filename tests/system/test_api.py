@@ -137,9 +137,9 @@ def test_a_file_that_is_not_an_fmu_is_a_run_error(built, bad_fmus, name, text, c
     assert text in str(e.value) and str(e.value).endswith("(for the plant)")
 
 
-def test_wallmo_api_is_reachable_and_all_names_the_readme_lists_are_exported():
+def test_wallmo_api_is_reachable_and_all_names_docs_api_lists_are_exported():
     """``wallmo.api`` after a bare ``import wallmo`` (in a fresh interpreter, where nothing else
-    imported it), and every ``wallmo.NAME`` of the README's Python API section in both
+    imported it), and every ``wallmo.NAME`` of docs/api.md (the Python API's page) and the README in both
     ``wallmo.__all__`` and ``wallmo.api.__all__``."""
     import re
     from pathlib import Path
@@ -147,8 +147,8 @@ def test_wallmo_api_is_reachable_and_all_names_the_readme_lists_are_exported():
     code = "import wallmo; print(wallmo.api.__name__, wallmo.api.run is wallmo.run)"
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert p.stdout.split() == ["wallmo.api", "True"]
-    readme = (Path(__file__).resolve().parents[2] / "README.md").read_text()
-    section = readme.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    root = Path(__file__).resolve().parents[2]
+    section = (root / "docs" / "api.md").read_text() + (root / "README.md").read_text()
     names = {n for n in re.findall(r"\bwallmo\.([A-Za-z_]\w*)", section) if not n.startswith("_")} - {"api"}
     assert {"FIELDS", "UNITS", "run", "RunFailed"} <= names
     assert names <= set(wallmo.__all__) and names <= set(wallmo.api.__all__)

@@ -30,7 +30,7 @@ def strict_json(path):
     return json.loads(path.read_text(), parse_constant=refuse)
 
 
-# -- parameters given as the README lists them ------------------------------------------------
+# -- parameters given as docs/scenarios.md lists them ------------------------------------------------
 
 def test_set_step_and_stop_time(built, tmp_path):
     out = tmp_path / "o"
