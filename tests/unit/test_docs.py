@@ -1,4 +1,5 @@
-"""Docs that quote the code's values: they must quote the current ones."""
+"""Docs that quote the code's values must quote the current ones; the README stays a front door
+that leads to every page of docs/, and the pages' links lead somewhere."""
 from __future__ import annotations
 
 import dataclasses
@@ -8,7 +9,12 @@ from pathlib import Path
 from wallmo.pathspeed import DEFAULT_TUNING
 from wallmo.strategies import robust
 
-DOCS = Path(__file__).resolve().parents[2] / "docs"
+ROOT = Path(__file__).resolve().parents[2]
+DOCS = ROOT / "docs"
+README = ROOT / "README.md"
+#: The README is the front door: what wallmo is, how to start, where to read on; the reference
+#: material is in docs/.
+README_MAX_LINES = 150
 
 
 def test_mechanisms_quote_the_current_robust_tuning():
@@ -24,3 +30,20 @@ def test_mechanisms_quote_the_current_robust_tuning():
         assert name in values, f"docs/mechanisms.md quotes `{name}`, which RobustTuning and robust have not"
         assert value == values[name], \
             f"docs/mechanisms.md quotes `{name}` = {value:g}; the code has {values[name]:g}"
+
+
+def test_the_readme_is_a_front_door_that_lists_every_docs_page():
+    text = README.read_text(encoding="utf-8")
+    lines = text.count("\n")
+    assert lines <= README_MAX_LINES, \
+        f"README.md has {lines} lines (at most {README_MAX_LINES}): move reference material to docs/"
+    listed = set(re.findall(r"^- \[docs/([\w.-]+\.md)\]\(docs/\1\)", text.split("## Read on", 1)[1], re.M))
+    pages = {p.name for p in DOCS.glob("*.md")}
+    assert pages <= listed, f"the README's Read on does not list {', '.join(sorted(pages - listed))}"
+
+
+def test_every_relative_link_of_the_readme_and_docs_leads_to_a_file():
+    for page in [README, *DOCS.glob("*.md")]:
+        for target in re.findall(r"\]\(([^)\s#]+)(?:#[^)]*)?\)", page.read_text(encoding="utf-8")):
+            if "://" not in target:
+                assert (page.parent / target).exists(), f"{page.name} links to {target}, which is missing"
