@@ -165,14 +165,15 @@ def write_manifest(out: Path, files: Sequence[Path]) -> Path:
 
 
 def build_portable() -> dict[str, Path]:
-    """The portable FMUs and SSP, built into <checkout>/build/portable if anything changed
-    (ExportError if there is no compiler for the Windows front end)."""
+    """The portable FMUs and SSP, built into <checkout>/build/portable (an installed wallmo:
+    build/portable of its folder in the per-user cache) if anything changed (ExportError if
+    there is no compiler for the Windows front end)."""
     from . import fmi_status
-    from .fmu_build import ROOT, build_all
+    from .fmu_build import BUILD_ROOT, build_all
 
     if fmi_status.windows_compiler() is None:
         raise ExportError(f"cannot export the win64 FMUs: {fmi_status.no_windows_compiler_line()}")
-    return build_all(ROOT / PORTABLE_BUILD, portable=True)
+    return build_all(BUILD_ROOT / PORTABLE_BUILD, portable=True)
 
 
 def export(out: str | os.PathLike, version: str, platforms: Sequence[str] = PLATFORMS,

@@ -5,17 +5,19 @@ from pathlib import Path
 
 
 class ProjectError(RuntimeError):
-    """The project checkout (needed to build FMUs) cannot be found."""
+    """The FMU sources (a checkout's fmus/, or a wheel's copy of it) cannot be found."""
 
 
 def ensure_built(root: Path | None = None, force: bool = False, rebuilt: list[str] | None = None
                  ) -> dict[str, Path]:
-    """Build the FMUs and WallMo.ssp into <root>/build (default: the checkout this package is
-    installed from) if anything changed; return their paths (the names of the files built are
-    appended to ``rebuilt``).
+    """Build the FMUs and WallMo.ssp into <root>/build (default root: the checkout wallmo runs
+    from, else an installed wallmo's folder in the per-user cache, fmu_build.BUILD_ROOT) if
+    anything changed; return their paths (the names of the files built are appended to
+    ``rebuilt``).
 
-    Raises ProjectError if the package is not installed from a checkout (no fmus/ to build from).
+    Raises ProjectError if this wallmo has no FMU sources to build from (neither a checkout's
+    fmus/ nor a wheel's copy of it).
     """
-    from .fmu_build import ROOT, build_all
+    from .fmu_build import BUILD_ROOT, build_all
 
-    return build_all((root or ROOT) / "build", force=force, rebuilt=rebuilt)
+    return build_all((root or BUILD_ROOT) / "build", force=force, rebuilt=rebuilt)

@@ -1,6 +1,7 @@
 """Building WallMo's three FMUs and the SSP: the library behind ``build_fmus.py`` and ``wallmo build``.
 
-* :mod:`.sources`: where the core and the checkout's fmus/ and ssp/ are.
+* :mod:`.sources`: where the core and fmus/ and ssp/ are (a checkout's, or a wheel's copies),
+  and where the build goes.
 * :mod:`.bundle`: what goes into an FMU's resources/ (the core, the shared helpers, the
   staged slave) and the check that it needs only the standard library.
 * :mod:`.loaders`: the slaves and the bundled core imported in the build's process.
@@ -22,5 +23,6 @@ from .documentation import INDEX_HTML, index_html  # noqa: F401
 from .incremental import SSP_NAME, STATE_FILE, build_all, build_fmu, file_sha256, fmu_inputs_hash  # noqa: F401
 from .loaders import initial_dependencies, load_bundled_core, load_slave, load_support, variables  # noqa: F401
 from .model_description import UNITS, UnitDef, postprocess_model_description  # noqa: F401
-from .sources import CORE_SRC, FMI_STATUS_SRC, READMES, ROOT, SLAVES, SSP_SRC, SUPPORT, require_sources  # noqa: F401
+from .sources import (BUILD_ROOT, CHECKOUT, CORE_SRC, FMI_STATUS_SRC, READMES, ROOT, SLAVES, SSP_SRC,  # noqa: F401
+                      SUPPORT, require_sources)
 from .ssd import SSV_SCENARIOS, connections, pack_ssp, ssd_text, ssp_sources, sync_ssp_sources  # noqa: F401

@@ -26,7 +26,7 @@ from .documentation import documentation_entries
 from .loaders import initial_dependencies, load_bundled_core, variables
 from .model_description import postprocess_model_description
 from .runtime import runtime_entries, runtime_id
-from .sources import CORE_SRC, FMI_STATUS_SRC, READMES, ROOT, SLAVES, SUPPORT, require_sources
+from .sources import BUILD_ROOT, CHECKOUT, CORE_SRC, FMI_STATUS_SRC, READMES, SLAVES, SUPPORT, require_sources
 from .ssd import pack_ssp, ssp_sources, sync_ssp_sources
 
 SSP_NAME = "WallMo.ssp"
@@ -177,9 +177,11 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
 def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: bool = True,
               rebuilt: list[str] | None = None, windows: bool = False,
               portable: bool = False) -> dict[str, Path]:
-    """Build the three FMUs and WallMo.ssp into ``out_dir`` (relative to the project root
-    if relative); rebuild only what changed.  With ``sync_sources`` also refresh the
-    generated files in ssp/.  Returns {model name or 'ssp': path}; the names of the files
+    """Build the three FMUs and WallMo.ssp into ``out_dir`` (if relative, in BUILD_ROOT: the
+    checkout, or an installed wallmo's folder in the per-user cache); rebuild only what
+    changed.  With ``sync_sources`` also refresh the generated files in a checkout's ssp/ (an
+    installed wallmo's copies are the wheel's and stay as installed; the build reads none of
+    them, it packs the SSP from what it generates).  Returns {model name or 'ssp': path}; the names of the files
     built are appended to ``rebuilt`` (none: everything was up to date).  ``windows``: the
     FMUs' binaries/win64 is the front end too; ``portable``: both platforms carry their
     CPython runtime (see :func:`build_fmu`).  A folder holds one kind of build: the FMUs
@@ -188,7 +190,7 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
     require_sources()
     out_dir = Path(out_dir)
     if not out_dir.is_absolute():
-        out_dir = ROOT / out_dir
+        out_dir = BUILD_ROOT / out_dir
     out_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(out_dir / LOCK_FILE):     # another process building into the same folder waits
         return _build_all(out_dir, force, sync_sources, [] if rebuilt is None else rebuilt, windows, portable)
@@ -201,7 +203,7 @@ def _build_all(out_dir: Path, force: bool, sync_sources: bool, rebuilt: list[str
                               portable=portable)
              for model in SLAVES}
     sources = ssp_sources()
-    if sync_sources:
+    if sync_sources and CHECKOUT is not None:
         sync_ssp_sources()
     ssp = out_dir / SSP_NAME
     inputs = digest(build_code()

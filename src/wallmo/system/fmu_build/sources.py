@@ -1,20 +1,53 @@
-"""Where the build finds what it reads: the core package, and the checkout's fmus/ and ssp/.
+"""Where the build finds what it reads (the core package, fmus/ and ssp/) and where it builds.
 
-The slave scripts, their shared helpers and the C front end are sources of the project, not
-modules of the package: the build reads them from the checkout this package is installed from
-(``pip install -e .``, the package in ``<checkout>/src/wallmo``).  An installation without
-the checkout has the core and the run-time code but cannot build FMUs (require_sources says so).
+One rule: the FMU sources are the checkout's when wallmo runs from one (``pip install -e .``
+or ``PYTHONPATH=src``: the package is ``<checkout>/src/wallmo`` and ``<checkout>/fmus`` is
+there), else the copies a wheel carries as package data in ``wallmo/_sources`` (fmus/ and
+ssp/ of the checkout it was built from, see pyproject.toml).  ROOT is the one of the two in
+use, laid out alike, so that every path below is ROOT-relative either way.
+
+A checkout builds into itself (``<checkout>/build``).  An installed wallmo cannot build into
+site-packages: it builds into a folder of its own in the per-user cache
+(``$XDG_CACHE_HOME/wallmo/<version>-<installation>``, the home of the downloads of
+:mod:`.python_embed`), named by wallmo's version and a hash of where it is installed, so that
+two versions, or two environments, never share a build.
 """
 from __future__ import annotations
 
+import hashlib
 from pathlib import Path
 
+from ... import __version__
 from ..project import ProjectError
+from .python_embed import cache_folder
 
 #: The core package (src/wallmo), whose modules are bundled.
 CORE_SRC = Path(__file__).resolve().parents[2]
-#: The checkout holding fmus/ and ssp/, if the package is installed from one (src layout).
-ROOT = CORE_SRC.parents[1]
+#: The copies of fmus/ and ssp/ that a wheel installs as package data (none in a checkout).
+PACKAGE_DATA = CORE_SRC / "_sources"
+
+
+def checkout(core_src: Path = CORE_SRC) -> Path | None:
+    """The checkout the package ``core_src`` is in (``<checkout>/src/wallmo`` beside
+    ``<checkout>/fmus``), None for an installed package."""
+    folder = core_src.parents[1]
+    return folder if core_src.parent.name == "src" and (folder / "fmus").is_dir() else None
+
+
+def installed_build_root(package_data: Path = PACKAGE_DATA) -> Path:
+    """An installed wallmo's own folder in the per-user cache: ``<version>-<hash of where its
+    package data is installed>``."""
+    where = hashlib.sha256(str(package_data).encode()).hexdigest()[:12]
+    return cache_folder() / f"{__version__}-{where}"
+
+
+#: The checkout wallmo runs from, None for an installed wallmo.
+CHECKOUT = checkout()
+#: The folder holding the fmus/ and ssp/ the build reads: the checkout, else the package data.
+ROOT = CHECKOUT or PACKAGE_DATA
+#: The folder a relative build folder is in (``build``, ``build/portable``): the checkout, else
+#: this installation's own folder in the per-user cache.
+BUILD_ROOT = CHECKOUT or installed_build_root()
 SSP_SRC = ROOT / "ssp"
 #: Model name -> slave script.
 SLAVES = {
@@ -36,13 +69,14 @@ SUPPORT_MODULE = "wallmo_fmu_support"
 
 
 def require_sources() -> None:
-    """Raise ProjectError unless the checkout's FMU sources are where the build reads them."""
+    """Raise ProjectError unless the FMU sources are where the build reads them."""
     missing = [p for p in (*SLAVES.values(), SUPPORT, FMI_STATUS_SRC) if not p.is_file()]
     if missing:
         raise ProjectError(
             f"cannot build the FMUs: {missing[0]} is missing. The build reads the slave sources "
-            f"(fmus/) of the checkout wallmo is installed from; this wallmo ({CORE_SRC}) is not "
-            "in one. Install it from a checkout with `pip install -e .`, or pass --ssp FILE")
+            f"(fmus/) of the checkout wallmo runs from, or their copies in the wheel it was installed "
+            f"from; this wallmo ({CORE_SRC}) has neither. Reinstall it (`pip install .` in a checkout, "
+            "or `pip install -e .`), or pass --ssp FILE")
 
 
 def slave_path(model: str) -> Path:
