@@ -98,8 +98,9 @@ def runner(master: str) -> Callable[..., Run]:
 
 
 def default_ssp() -> Path:
-    """build/WallMo.ssp of this checkout, built first if anything changed (RunError if this
-    installation has no checkout to build from)."""
+    """The built WallMo.ssp (in this checkout's build/, or an installed wallmo's folder in the
+    per-user cache), built first if anything changed (RunError if this installation has no FMU
+    sources to build from)."""
     from .system.project import ProjectError, ensure_built
 
     try:
@@ -117,7 +118,7 @@ def run(scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal", m
     ``params`` are the scenario's parameters (``wallmo scenarios`` lists them): e.g.
     ``payload`` [kg], ``step`` [s] (communication step), ``stop_time`` [s], ``h_int`` [s],
     ``s_max`` [m/s or rad/s], ``q0`` [rad, m, rad], ``profile`` (a joystick CSV path).
-    ``ssp`` defaults to this checkout's build/WallMo.ssp.  ``fmus`` ({"plant" | "controller" |
+    ``ssp`` defaults to the built WallMo.ssp (:func:`default_ssp`).  ``fmus`` ({"plant" | "controller" |
     "joystick": FMU path}) take those components' places; each is checked against the
     component's interface first (:func:`check_fmu`).  ``progress(k, n)`` is called after step
     k of n.  Raises RunError (one-line message) if the run cannot start (an unknown master,
@@ -226,7 +227,7 @@ def export(out: str | os.PathLike) -> list[Path]:
     input, ``_ref.opt`` and README.md), with SHA256SUMS last; return the paths written.
     ``out`` may be new, empty or an earlier export, which is replaced.  RunError (one line)
     if it cannot be made: another folder's files in ``out``, ``out`` not writable, no
-    checkout to build from, no compiler for the Windows front end."""
+    FMU sources to build from, no compiler for the Windows front end."""
     from .system.export import ExportError
     from .system.export import export as export_to
     from .system.project import ProjectError

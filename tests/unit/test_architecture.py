@@ -161,8 +161,9 @@ def test_the_front_end_and_the_shared_helpers_agree_with_the_build_on_names():
 
 
 def test_without_the_checkout_the_build_says_what_is_missing(monkeypatch, tmp_path):
-    """An installation without the checkout's fmus/ cannot build, and says so (one error that
-    names the missing file and the way out) before it touches anything."""
+    """An installation with neither a checkout's fmus/ nor a wheel's copy of it cannot build,
+    and says so (one error that names the missing file and the way out) before it touches
+    anything."""
     from wallmo.system import fmu_build
     from wallmo.system.fmu_build import sources
     from wallmo.system.project import ProjectError
