@@ -5,9 +5,10 @@ ssp/ and runs, and ``wallmo check`` checks the SSP it built.
 The wheel is built by pip in its isolated build environment (setuptools from the package
 index), from a copy of what building it reads, so that nothing is written into the checkout.
 The fresh venv gets the dependencies (numpy, fmpy, pythonfmu, ...) without a download: a
-``.pth`` line adds this test's own site-packages after the venv's.  Python does not process
-the ``.pth`` files of a folder that a ``.pth`` line adds, so an editable wallmo installed there
-stays out of the way: the venv's wallmo is the wheel's (checked).
+``.pth`` file adds the folders this test's own Python finds its packages in, after the venv's
+site-packages, less any that holds a wallmo.  Python does not process the ``.pth`` files of a
+folder that a ``.pth`` line adds, so an editable wallmo installed there stays out of the way:
+the venv's wallmo is the wheel's (checked).
 """
 from __future__ import annotations
 
@@ -18,7 +19,6 @@ import os
 import shutil
 import subprocess
 import sys
-import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -64,14 +64,20 @@ def fresh_venv(base: Path, wheel: Path) -> dict:
     p = call([sys.executable, "-m", "pip", "--python", str(python), "install", "--no-deps", "--no-index", str(wheel)])
     assert p.returncode == 0, p.stdout + p.stderr
     site = Path(call([str(python), "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"]).stdout.strip())
-    ours = dict.fromkeys([sysconfig.get_path("purelib"), sysconfig.get_path("platlib")])
-    (site / "wallmo_test_dependencies.pth").write_text("".join(f"{d}\n" for d in ours))
+    (site / "wallmo_test_dependencies.pth").write_text("".join(f"{d}\n" for d in dependency_folders()))
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV",
                                                           "WALLMO_FMU_BUILD")}
     env["XDG_CACHE_HOME"] = str(base / "cache")
     (base / "work").mkdir()
     return {"bin": folder / "bin", "project": base / "project", "cache": base / "cache", "work": base / "work",
             "env": env}
+
+
+def dependency_folders() -> list[str]:
+    """The folders on this test's path (its site-packages, what their .pth files add), less the
+    checkout and any folder holding a wallmo (an editable install's src/)."""
+    return [p for p in dict.fromkeys(sys.path) if p and Path(p).is_dir() and not (Path(p) / "wallmo").exists()
+            and Path(p).resolve() != CHECKOUT]
 
 
 def wallmo(venv: dict, *args: str) -> subprocess.CompletedProcess:
