@@ -11,7 +11,8 @@ The layout is the one the FMI Cross-Check rules give for an exporting tool (fmpy
 finds a problem in).  The reference results and inputs are the fmus/<name>/ ones, a checkout's
 or a wheel's copies (:mod:`wallmo.system.reference`), the ``_ref.opt`` is made from the
 reference itself.  The FMUs come from a portable build (``build_all(..., portable=True)``) into
-<checkout>/build/portable (an installed wallmo: its folder in the per-user cache), incremental like the default build, which ``wallmo run`` uses and never pays for this one.
+<checkout>/build/portable (an installed wallmo: its folder in the per-user cache), incremental
+like the default build, which ``wallmo run`` uses and never pays for this one.
 """
 from __future__ import annotations
 

@@ -181,8 +181,8 @@ def build_all(out_dir: Path | str = "build", force: bool = False, sync_sources: 
     checkout, or an installed wallmo's folder in the per-user cache); rebuild only what
     changed.  With ``sync_sources`` also refresh the generated files in a checkout's ssp/ (an
     installed wallmo's copies are the wheel's and stay as installed; the build reads none of
-    them, it packs the SSP from what it generates).  Returns {model name or 'ssp': path}; the names of the files
-    built are appended to ``rebuilt`` (none: everything was up to date).  ``windows``: the
+    them, it packs the SSP from what it generates).  Returns {model name or 'ssp': path}; the
+    names of the files built are appended to ``rebuilt`` (none: everything was up to date).  ``windows``: the
     FMUs' binaries/win64 is the front end too; ``portable``: both platforms carry their
     CPython runtime (see :func:`build_fmu`).  A folder holds one kind of build: the FMUs
     of a portable build are rebuilt by a plain one into the same folder, and back.
