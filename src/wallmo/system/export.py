@@ -8,10 +8,11 @@
 
 The layout is the one the FMI Cross-Check rules give for an exporting tool (fmpy's
 ``fmpy.cross_check.validate_vendor_repo`` checks it; the export refuses to publish a layout it
-finds a problem in).  The reference results and inputs are the checkout's fmus/<name>/ ones
-(:mod:`wallmo.system.reference`), the ``_ref.opt`` is made from the reference itself.  The
-FMUs come from a portable build (``build_all(..., portable=True)``) into <checkout>/build/portable,
-incremental like the default build, which ``wallmo run`` uses and never pays for this one.
+finds a problem in).  The reference results and inputs are the fmus/<name>/ ones, a checkout's
+or a wheel's copies (:mod:`wallmo.system.reference`), the ``_ref.opt`` is made from the
+reference itself.  The FMUs come from a portable build (``build_all(..., portable=True)``) into
+<checkout>/build/portable (an installed wallmo: its folder in the per-user cache), incremental
+like the default build, which ``wallmo run`` uses and never pays for this one.
 """
 from __future__ import annotations
 
@@ -165,14 +166,15 @@ def write_manifest(out: Path, files: Sequence[Path]) -> Path:
 
 
 def build_portable() -> dict[str, Path]:
-    """The portable FMUs and SSP, built into <checkout>/build/portable if anything changed
-    (ExportError if there is no compiler for the Windows front end)."""
+    """The portable FMUs and SSP, built into <checkout>/build/portable (an installed wallmo:
+    build/portable of its folder in the per-user cache) if anything changed (ExportError if
+    there is no compiler for the Windows front end)."""
     from . import fmi_status
-    from .fmu_build import ROOT, build_all
+    from .fmu_build import BUILD_ROOT, build_all
 
     if fmi_status.windows_compiler() is None:
         raise ExportError(f"cannot export the win64 FMUs: {fmi_status.no_windows_compiler_line()}")
-    return build_all(ROOT / PORTABLE_BUILD, portable=True)
+    return build_all(BUILD_ROOT / PORTABLE_BUILD, portable=True)
 
 
 def export(out: str | os.PathLike, version: str, platforms: Sequence[str] = PLATFORMS,
