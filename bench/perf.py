@@ -56,7 +56,8 @@ from wallmo import scenarios
 from wallmo.analysis import summary
 from wallmo.controller import STRATEGY_IDS
 from wallmo.plant import Plant
-from wallmo.system.run import parameter_values, run_fmpy
+from wallmo.system.resolved_scenario import resolve
+from wallmo.system.run import run_fmpy
 from wallmo.system.ssp import NS, SSD_NAME, check_ssp, fmpy_parameter_set, read_zip, write_zip
 
 ROOT = fmu_build.ROOT
@@ -76,7 +77,7 @@ def install_values(**params: Any) -> dict[str, Any]:
     """fmpy parameter values of the install scenario (nominal).  The changes allowed here
     (step, stop_time, h_int, payload) leave its stick profile alone, so the joystick FMU's
     built-in install profile is the right one."""
-    values = parameter_values("install", "nominal", **params)
+    values = resolve("install", "nominal", params).values
     values.setdefault("joystick.scenario", INSTALL_ID)
     return values
 

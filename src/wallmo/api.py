@@ -199,21 +199,25 @@ def interface_fit(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike
     import zipfile
 
     from .system import substitute
-    from .system.run import checked_substitutes, refuse_unreached, scenario_and_values, unreadable_ssp
+    from .system.resolved_scenario import resolve
+    from .system.run import checked_substitutes, refuse_unreached, unreadable_ssp
 
     ssp = Path(ssp) if ssp is not None else default_ssp()
     if not ssp.is_file():
         raise RunError(f"{ssp}: no such SSP file")
     fmus = checked_substitutes({component: fmu})
-    sc, values = scenario_and_values(scenario, strategy, dict(params))
+    try:
+        resolved = resolve(scenario, strategy, params)
+    except ValueError as e:
+        raise RunError(str(e)) from None
     try:
         fit = substitute.interface_report(ssp, component, fmus[component],
-                                          substitute.without_our_choices(values, fmus), strict)
+                                          substitute.without_our_choices(resolved.values, fmus), strict)
     except (OSError, KeyError, zipfile.BadZipFile) as e:
         raise RunError(unreadable_ssp(ssp, e)) from None
     fit.problems.extend(substitute.validation_problems(fmus[component]))
     try:                    # a parameter the run would refuse as reaching nothing
-        refuse_unreached(scenario, strategy, dict(params), sc, values, fmus)
+        refuse_unreached(resolved, fmus)
     except RunError as e:
         fit.problems.append(f"{fmus[component]}: {e}")
     return fit

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from wallmo.system import fmu_build
-from wallmo.system.run import SOURCES, parameter_values, run_fmpy
+from wallmo.system.resolved_scenario import resolve
+from wallmo.system.run import SOURCES, run_fmpy
 from wallmo.system.ssp import COMPONENTS
 
 MASTER = Path(__file__).with_name("stdlib_master.py")
@@ -37,7 +38,7 @@ def run_master(fmus: dict[str, str], scenario: str, strategy: str, steps: int, w
     """Run stdlib_master.py in ``python -I -S``; return (process, result or None)."""
     core = fmu_build.load_bundled_core()
     tables = {comp: fmu_build.variables(model, core) for comp, model in COMPONENTS.items()}
-    job = {"fmus": fmus, "parameters": parameter_values(scenario, strategy),
+    job = {"fmus": fmus, "parameters": resolve(scenario, strategy, {}).values,
            "connections": fmu_build.connections(tables), "step": core.scenarios.get(scenario).step,
            "steps": steps, "out": str(work / f"{scenario}_{strategy}.json")}
     job_file = work / f"{scenario}_{strategy}_job.json"

@@ -20,7 +20,8 @@ from fmpy import read_model_description
 
 from wallmo.system import fmu_build
 from wallmo.system import fmi_status, reference
-from wallmo.system.run import SOURCES, parameter_values
+from wallmo.system.resolved_scenario import resolve
+from wallmo.system.run import SOURCES
 
 SOURCE = Path(__file__).with_name("wallmo_host.c")
 #: The hosts' platform layer, which each host includes.
@@ -111,7 +112,7 @@ def ssp_plan(ssp: Path, scenario: str, strategy: str, folder: Path, plan: Path, 
     models = {c.name: Model(unzipped / c.source, folder / c.name) for c in find_components(ssd.system)}
     lines = [m.fmu_line(name, name) for name, m in models.items()]
     lines += ["master jacobi", f"time 0.0 {(n - 0.5) * sc.step!r} {sc.step!r}", f"logging {int(logging)}"]
-    for key, value in parameter_values(scenario, strategy).items():
+    for key, value in resolve(scenario, strategy, {}).values.items():
         comp, var = key.split(".", 1)
         lines.append(f"param {comp} {models[comp].ref(var)} {_value(value)}")
     for a, b in get_connections(ssd.system):

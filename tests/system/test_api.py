@@ -66,6 +66,20 @@ def test_install_targets(built):
     assert wallmo.targets("lift") == {}
 
 
+def test_a_run_makes_its_scenario_once(built, monkeypatch):
+    """wallmo.run makes the scenario with the run's parameters once and hands it down; the
+    built-in stick it is compared with is made at most once in a process."""
+    from wallmo import scenarios
+
+    calls = []
+    get = scenarios.get
+    monkeypatch.setattr(scenarios, "get", lambda name, **params: calls.append((name, params)) or get(name, **params))
+    for _ in range(2):
+        wallmo.run("lift", ssp=built["ssp"], payload=100.0, stop_time=0.01)
+    assert [c for c in calls if c[1]] == [("lift", {"payload": 100.0, "stop_time": 0.01})] * 2
+    assert calls.count(("lift", {})) <= 1
+
+
 def test_compare_runs_each_strategy(built):
     runs = wallmo.compare("lift", ["nominal", "robust"], ssp=built["ssp"], stop_time=0.1)
     assert list(runs) == ["nominal", "robust"]

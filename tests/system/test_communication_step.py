@@ -20,7 +20,8 @@ from fmpy.ssp.ssd import find_components, find_connectors, get_connections, read
 from wallmo import scenarios
 from wallmo.analysis import summary
 from wallmo.study_cases import varying_steps
-from wallmo.system.run import align_fmpy, parameter_values
+from wallmo.system.resolved_scenario import resolve
+from wallmo.system.run import align_fmpy
 from wallmo.system.ssp import fmpy_parameter_set
 
 STEPS = (0.25e-3, 0.5e-3, 0.75e-3, 1e-3, 2e-3)
@@ -141,7 +142,7 @@ def orders(runs: dict, f: str) -> tuple[list[float], list[float]]:
 def test_master_with_steps_from_a_list_is_fmpys_master(built):
     """At a constant step the test's master gives fmpy's simulate_ssp bit for bit (0.1 s of a
     Lift here; the install runs of every step in STEPS: test_install_runs_are_fmpys_simulate_ssp_long)."""
-    values = parameter_values("lift", "paper")
+    values = resolve("lift", "paper", {}).values
     ref = simulate_ssp(str(built["ssp"]), stop_time=0.0995, step_size=1e-3,
                        parameter_set=fmpy_parameter_set(values))
     own = simulate_ssp_steps(built["ssp"], [1e-3] * 100, fmpy_parameter_set(values))
@@ -185,7 +186,7 @@ def test_saturated_lift_converges_in_the_step(built):
     1.03; x, y, theta at least 0.75.  q3 converges faster than first order from 2 to 1 ms
     (1.01 without the exchange-delay compensation): the compensation removes the first-order
     part of the panel angle's lag, the Jacobi coupling's order 1 stays."""
-    values = parameter_values("lift", "nominal")
+    values = resolve("lift", "nominal", {}).values
     runs = {h: fixed_step_run(built["ssp"], h, 0.25, values) for h in (0.25e-3, 0.5e-3, 1e-3, 2e-3)}
     for f in COMPARED:
         diffs, p = orders(runs, f)
@@ -228,7 +229,7 @@ def test_saturating_primitives_at_random_steps_are_near_the_2ms_run_nominal(buil
     """Nominal strategy, drives saturating: the random-step run is at most 1.6 times as far
     from the 0.25 ms run as the fixed 2 ms run, on every joint and the pose (largest ratio over
     10 seeds: lift 0.73-1.52, slide 0.60-0.69, move 0.56-1.22)."""
-    values = parameter_values(scenario, "nominal")
+    values = resolve(scenario, "nominal", {}).values
     fine = fixed_step_run(built["ssp"], 0.25e-3, 0.25, values)
     two = fixed_step_run(built["ssp"], 2e-3, 0.25, values)
     run = random_step_result(built["ssp"], varying_steps(17, 0.25), values)
@@ -248,7 +249,7 @@ def test_lift_at_random_steps_runs_with_every_strategy(built, strategy, capfd):
     (2.52 mm; 2.00 / 1.59 / 3.22) but its leader chatters between the joints (34 switches; 2 / 2
     / 2) and the panel goes down 94 mm instead of up 333 mm, so its controller FMU warns, once, at
     the first step that changes; the others do not."""
-    values = parameter_values("lift", strategy)
+    values = resolve("lift", strategy, {}).values
     capfd.readouterr()
     run = random_step_result(built["ssp"], varying_steps(17, 0.25), values)
     warnings = [line for line in capfd.readouterr().err.splitlines() if ": warning: " in line]
@@ -270,5 +271,5 @@ def test_lift_at_random_steps_runs_with_every_strategy(built, strategy, capfd):
 def test_the_paper_law_at_a_fixed_step_does_not_warn(built, capfd):
     """fmpy's own master at 1 ms: the paper's controller FMU writes no warning."""
     capfd.readouterr()
-    fixed_step_run(built["ssp"], 1e-3, 0.05, parameter_values("lift", "paper"))
+    fixed_step_run(built["ssp"], 1e-3, 0.05, resolve("lift", "paper", {}).values)
     assert ": warning: " not in capfd.readouterr().err

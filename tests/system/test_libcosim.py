@@ -10,7 +10,8 @@ pytest.importorskip("libcosimpy")
 
 from wallmo.system import ssp as ssp_mod  # noqa: E402
 from wallmo.system.cosim_libcosim import applies_unchanged, run_libcosim  # noqa: E402
-from wallmo.system.run import RunError, parameter_values, read_csv, run_fmpy  # noqa: E402
+from wallmo.system.resolved_scenario import resolve  # noqa: E402
+from wallmo.system.run import RunError, read_csv, run_fmpy  # noqa: E402
 
 POSE = ("x", "y", "theta")
 
@@ -37,9 +38,9 @@ def test_libcosim_agrees_with_fmpy(built, scenario, strategy):
 
 
 def test_wallmo_ssp_runs_unchanged_for_install_and_rebound_otherwise(built):
-    assert applies_unchanged(built["ssp"], parameter_values("install", "nominal"))
-    assert not applies_unchanged(built["ssp"], parameter_values("lift", "nominal"))
-    assert not applies_unchanged(built["ssp"], parameter_values("install", "paper"))
+    assert applies_unchanged(built["ssp"], resolve("install", "nominal", {}).values)
+    assert not applies_unchanged(built["ssp"], resolve("lift", "nominal", {}).values)
+    assert not applies_unchanged(built["ssp"], resolve("install", "paper", {}).values)
 
 
 def test_libcosim_applies_the_component_bindings_itself(built, tmp_path):
@@ -49,7 +50,7 @@ def test_libcosim_applies_the_component_bindings_itself(built, tmp_path):
     from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
     from libcosimpy.CosimObserver import CosimObserver
 
-    values = parameter_values("lift", "paper", payload=130.0)
+    values = resolve("lift", "paper", {"payload": 130.0}).values
     values["joystick.scenario"] = 1          # the lift profile, by id (a payload alone leaves it)
     ssp = ssp_mod.rebind_ssp(built["ssp"], values, tmp_path / "bound.ssp")
     assert ssp_mod.bound_values(ssp) == values and ssp_mod.check_ssp(ssp) == []

@@ -96,8 +96,8 @@ def quick(components) -> tuple[str, ...]:
     return QUICK + tuple(f"bad-inputs-{c}" for c in components if f"bad-inputs-{c}" not in QUICK)
 
 
-def run_failures(case: RunCase, result: api.Result, params: dict[str, Any]) -> list[str]:
-    """The criteria ``result`` (a run of ``case`` with scenario parameters ``params``) misses,
-    one short text each (empty: the case passes)."""
-    run = MeasuredRun(scenarios.get(case.scenario, **params), result.data)
+def run_failures(case: RunCase, result: api.Result) -> list[str]:
+    """The criteria ``result`` (a finished run of ``case``) misses, one short text each (empty:
+    the case passes)."""
+    run = MeasuredRun(result.run.resolved.scenario, result.data)
     return [f for criterion in case.criteria for f in criterion.failures(run)]

@@ -33,7 +33,7 @@ def test_case(bench, case):
     params = case.run_params(bench.bounds)
     try:
         result = api.run(case.scenario, bench.strategy, bench.master, ssp=bench.ssp, fmus=bench.fmus, **params)
-        failures = run_failures(case, result, params)
+        failures = run_failures(case, result)
     except api.RunFailed as e:
         result = e.result
         failures = [f"the run failed: {e}"]

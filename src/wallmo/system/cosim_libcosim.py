@@ -84,14 +84,15 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
     from libcosimpy._internal import get_last_error_message
 
     fmus = checked_substitutes(fmus)
-    ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params, fmus)
+    ssp, resolved, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params, fmus)
+    sc = resolved.scenario
     step_ns = int(round(sc.step * NS_PER_S))
     if abs(step_ns - sc.step * NS_PER_S) > 1e-3 or step_ns < 1:
         raise RunError(f"step {sc.step} s is not a whole number of nanoseconds (libcosim's time unit)")
     log_output_level(CosimLogLevel.FATAL)      # FMU errors come back in the RunError, on one line
     messages = io.StringIO()
     with tempfile.TemporaryDirectory(prefix="wallmo_libcosim_") as tmp:
-        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus)
+        run_ssp = ssp_with_profile(ssp, resolved, Path(tmp), fmus)
         if not applies_unchanged(run_ssp, values):
             run_ssp = rebind_ssp(run_ssp, values, Path(tmp) / "run.ssp")
         with contextlib.redirect_stderr(messages), interrupts.deferred():
@@ -116,10 +117,9 @@ def run_libcosim(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENA
                 said = one_line(detail[-1]) if detail else component_said(last)
                 raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
                                data[:done], f"libcosim: {last}",
-                               finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data[:done],
-                                          messages.getvalue(), fmus, n))
-    return finish_run("libcosim", ssp, scenario, strategy, sc, values, params, data, messages.getvalue(),
-                      fmus)
+                               finish_run("libcosim", ssp, resolved, values, data[:done], messages.getvalue(),
+                                          fmus, n))
+    return finish_run("libcosim", ssp, resolved, values, data, messages.getvalue(), fmus)
 
 
 def component_said(last_error: str) -> str:

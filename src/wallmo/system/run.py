@@ -32,12 +32,11 @@ import numpy as np
 
 from .. import scenarios
 from ..analysis import summary
-from ..controller import STRATEGY_IDS, strategy_name
-from ..joystick import Profile
 from ..signals import FIELDS, UNITS
 from ..simulation import DTYPE
 from . import interrupts, substitute
-from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set, plays_builtin_profile, scenario_values
+from .resolved_scenario import ResolvedScenario, resolve
+from .ssp import check_ssp, embed_profile_in_ssp, fmpy_parameter_set
 from .text import one_line
 
 #: Source connector of every result field: (component, variable).
@@ -86,6 +85,8 @@ class Run:
     #: The SSP file that ran and its SHA-256 (of the file as given, before any per-run copy).
     ssp: str = ""
     ssp_sha256: str = ""
+    #: The scenario as the run resolved it (its Scenario, with a given profile in place).
+    resolved: ResolvedScenario | None = None
 
 
 #: Most decimals a communication point is rounded to (steps with more are not rounded).
@@ -116,25 +117,6 @@ def align_fmpy(raw: np.ndarray, step: float) -> np.ndarray:
     return out
 
 
-def parameter_values(scenario: str, strategy: str | int, **params: Any) -> dict[str, Any]:
-    """Typed 'component.variable' values for a run of ``scenario`` (see scenarios.get)."""
-    values = scenario_values(scenario, **params)
-    values["controller.strategy"] = STRATEGY_IDS[strategy_name(strategy)]
-    return values
-
-
-def needs_embedded_profile(scenario: str, params: dict[str, Any], sc: scenarios.Scenario | None = None
-                           ) -> bool:
-    """Whether the joystick FMU must play a profile other than its built-in one: a profile CSV
-    is given, the scenario is not built in, or its parameters change the stick (Scenario
-    ``sc``; without it, any parameter counts as a change)."""
-    if params.get("profile") is not None or scenario not in scenarios.SCENARIO_IDS.values():
-        return True
-    if not params:
-        return False
-    return sc is None or not plays_builtin_profile(scenario, sc)
-
-
 def unreadable_ssp(ssp: str | os.PathLike, error: Exception) -> str:
     """One line for an SSP that cannot be read: which archive is broken, and how."""
     try:
@@ -157,9 +139,12 @@ def unreadable_ssp(ssp: str | os.PathLike, error: Exception) -> str:
 
 def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step: float | None,
                 stop_time: float | None, check: bool, params: dict[str, Any],
-                fmus: Mapping[str, Path] | None = None):
-    """(ssp path, Scenario, typed parameter values, number of steps) of a run, the SSP checked
-    first if ``check``; ``step`` and ``stop_time`` are added to ``params``.  RunError on a problem.
+                fmus: Mapping[str, Path] | None = None
+                ) -> tuple[Path, ResolvedScenario, dict[str, Any], int]:
+    """(ssp path, the scenario resolved, the typed parameter values the run sets, number of
+    steps) of a run, the SSP checked first if ``check``; ``step`` and ``stop_time`` are added to
+    ``params``.  RunError on a problem.  The one place a run resolves its scenario: the masters
+    hand the :class:`ResolvedScenario` down.
 
     ``fmus`` ({component: FMU path}) take their components' places (:mod:`.substitute`): each
     must fit the component's interface and have the parameters the run sets.
@@ -183,10 +168,14 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
         params["step"] = step
     if stop_time is not None:
         params["stop_time"] = stop_time
-    sc, values = scenario_and_values(scenario, strategy, params)
+    try:
+        resolved = resolve(scenario, strategy, params)
+    except ValueError as e:
+        raise RunError(str(e)) from None
+    sc, values = resolved.scenario, resolved.values
     if "stop_time" in params:
         n = _whole_steps(sc.stop_time, sc.step)
-    elif params.get("profile") is not None:        # play the whole profile
+    elif resolved.profile_file is not None:        # play the whole profile
         n = max(1, math.ceil(sc.profile.end_time / sc.step - 1e-9))
     else:                                          # the scenario's end, at the nearest step
         n = sc.n_steps
@@ -197,63 +186,47 @@ def prepare_run(ssp: str | os.PathLike, scenario: str, strategy: str | int, step
     if too_many:
         raise RunError(too_many)
     if fmus:
-        if params.get("profile") is not None and not substitute.has_variable(fmus, "joystick", "scenario"):
+        if resolved.profile_file is not None and not substitute.has_variable(fmus, "joystick", "scenario"):
             raise RunError(f"the joystick {fmus['joystick']} plays its own stick: it has no 'scenario' "
                            "parameter to play a profile with")
-        refuse_unreached(scenario, strategy, params, sc, values, fmus)
+        refuse_unreached(resolved, fmus)
         try:
             values = substitute.without_our_choices(values, fmus)
             substitute.refuse_misfits(ssp, fmus, values)
         except substitute.SubstitutionError as e:
             raise RunError(str(e)) from None
-    return ssp, sc, values, n
-
-
-def scenario_and_values(scenario: str, strategy: str | int, params: dict[str, Any]
-                        ) -> tuple[scenarios.Scenario, dict[str, Any]]:
-    """(Scenario, typed 'component.variable' values) of a run of ``scenario`` with ``params``
-    (which may hold ``profile``, a joystick CSV); RunError for a value the scenario refuses.
-    ``wallmo check`` checks a candidate against these same values."""
-    scenario_params = {k: v for k, v in params.items() if k != "profile"}
-    try:
-        sc = scenarios.get(scenario, **scenario_params)
-        values = parameter_values(scenario, strategy, **scenario_params)
-        if params.get("profile") is not None:
-            sc = sc.with_changes(profile=Profile.from_csv(params["profile"]), operator=None)
-            values["joystick.scenario"] = 0         # the profile embedded in the joystick FMU
-    except ValueError as e:
-        raise RunError(str(e)) from None
-    return sc, values
+    return ssp, resolved, values, n
 
 
 #: Parameters that reach the master, not a component (and the profile, checked on its own).
 _MASTER_PARAMETERS = ("step", "stop_time", "profile")
 
 
-def refuse_unreached(scenario: str, strategy: str | int, params: dict[str, Any], sc: scenarios.Scenario,
-                     values: dict[str, Any], fmus: Mapping[str, Path]) -> None:
-    """RunError for a parameter of ``params`` that reaches no component with the substitutes
+def refuse_unreached(resolved: ResolvedScenario, fmus: Mapping[str, Path]) -> None:
+    """RunError for a parameter of ``resolved`` that reaches no component with the substitutes
     ``fmus``: it only shapes the stick and the joystick plays its own (it has no 'scenario'
     parameter), or every FMU value it sets is one of our choices the substitutes lack
     (:data:`substitute.OUR_CHOICES`, e.g. setpoint_mode).  A parameter is judged by what it
     changes against the run without it: one given at its default changes nothing and passes."""
     own_stick = not substitute.has_variable(fmus, "joystick", "scenario")
+    values = resolved.values
     kept = substitute.without_our_choices(values, fmus)
-    for name in params:
+    for name, value in resolved.params.items():
         if name in _MASTER_PARAMETERS:
             continue
         try:
-            sc0, values0 = scenario_and_values(scenario, strategy, {k: v for k, v in params.items() if k != name})
-        except RunError:            # the others need it: it reaches what it shapes
+            without = resolved.without(name)
+        except ValueError:          # the others need it: it reaches what it shapes
             continue
+        values0 = without.values
         # joystick.scenario only says whether the built-in stick plays: the stick is judged below
         changed = {k for k in set(values) | set(values0) if values.get(k) != values0.get(k)} - {"joystick.scenario"}
         if changed and not changed & set(kept):
-            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it sets "
+            raise RunError(f"parameter {name} = {value!r} reaches no component: it sets "
                            f"{', '.join(sorted(changed))}, which the substitutes "
                            f"({', '.join(str(p) for p in fmus.values())}) do not have")
-        if not changed and own_stick and sc.profile.to_csv() != sc0.profile.to_csv():
-            raise RunError(f"parameter {name} = {params[name]!r} reaches no component: it shapes the stick, "
+        if not changed and own_stick and resolved.scenario.profile.to_csv() != without.scenario.profile.to_csv():
+            raise RunError(f"parameter {name} = {value!r} reaches no component: it shapes the stick, "
                            f"and the joystick {fmus['joystick']} plays its own (it has no 'scenario' parameter)")
 
 
@@ -277,22 +250,23 @@ def file_sha256(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-def finish_run(master: str, ssp: Path, scenario: str, strategy: str | int, sc: scenarios.Scenario,
-               values: dict[str, Any], params: dict[str, Any], data: np.ndarray, messages: str,
-               fmus: Mapping[str, Path] | None = None, planned_steps: int | None = None) -> Run:
-    """The Run of a finished co-simulation (or of the steps done by one that failed part way):
-    its summary and every parameter value it used (with ``fmus``, the substituted components'
-    files and SHA-256 under "components").  Its strategy is :func:`substitute.controller_label`.
-    ``planned_steps``: of a failed run, the steps it was to make (its parameters' stop time)."""
+def finish_run(master: str, ssp: Path, resolved: ResolvedScenario, values: dict[str, Any], data: np.ndarray,
+               messages: str, fmus: Mapping[str, Path] | None = None, planned_steps: int | None = None) -> Run:
+    """The Run of a finished co-simulation of ``resolved`` that set ``values`` (or of the steps
+    done by one that failed part way): its summary and every parameter value it used (with
+    ``fmus``, the substituted components' files and SHA-256 under "components").  Its strategy is
+    :func:`substitute.controller_label`.  ``planned_steps``: of a failed run, the steps it was to
+    make (its parameters' stop time)."""
+    sc, params = resolved.scenario, resolved.params
     end = float(data["time"][-1]) if len(data) else 0.0
     planned = end if planned_steps is None else float(communication_points(planned_steps, sc.step)[-1])
     used = {**params, "payload": sc.payload, "q0": list(sc.q0), "s_max": list(sc.s_max),
             "step": sc.step, "stop_time": planned, "h_int": sc.h_int, "fmu_parameters": dict(values)}
     if fmus:
         used["components"] = {c: {"file": str(p), "sha256": file_sha256(p)} for c, p in fmus.items()}
-    return Run(scenario, substitute.controller_label(strategy_name(strategy), fmus or {}), master, sc.step, end,
+    return Run(resolved.name, substitute.controller_label(resolved.strategy, fmus or {}), master, sc.step, end,
                dict(params), data, summary(data, sc.targets) if len(data) else {}, messages, used, ssp.name,
-               file_sha256(ssp))
+               file_sha256(ssp), resolved)
 
 
 #: How pythonfmu 0.7.0 logs a Python exception of a slave (with fmi2Fatal): the FMI call and the
@@ -418,20 +392,21 @@ def fmu_error(e: Exception, stderr: str, stdout: str = "", component: str = "",
 SETUPS = ("run", "worker", "legacy")
 
 
-def ssp_with_profile(ssp: Path, sc: scenarios.Scenario, scenario: str, params: dict[str, Any],
-                     tmp: Path, fmus: Mapping[str, Path] | None = None, setup: str = "run") -> Path:
+def ssp_with_profile(ssp: Path, resolved: ResolvedScenario, tmp: Path, fmus: Mapping[str, Path] | None = None,
+                     setup: str = "run") -> Path:
     """``ssp``, or a copy in ``tmp`` with the components of ``fmus`` substituted and whose
-    joystick FMU plays ``sc``'s profile when the run needs one other than the built-in
-    (:func:`needs_embedded_profile`; an operator scenario's joystick plays the
+    joystick FMU plays the profile of ``resolved`` when it needs one other than the built-in
+    (:attr:`ResolvedScenario.needs_embedded_profile`; an operator scenario's joystick plays the
     operator, not a profile); a substituted joystick without our ``scenario``
     parameter plays its own stick.  With ``setup`` "worker" the copy of each profile is made
     once per process (see :data:`SETUPS`)."""
     if fmus:
         ssp = substitute.substituted_ssp(ssp, fmus, tmp / "substituted.ssp")
-    embed = (needs_embedded_profile(scenario, params) if setup == "legacy"
-             else needs_embedded_profile(scenario, params, sc))
-    if (sc.operator is not None or not embed
-            or not substitute.has_variable(fmus or {}, "joystick", "scenario")):
+    sc = resolved.scenario
+    embed = resolved.needs_embedded_profile
+    if setup == "legacy":           # as runs did before: whenever a parameter is given
+        embed = embed or (bool(resolved.params) and sc.operator is None)
+    if not embed or not substitute.has_variable(fmus or {}, "joystick", "scenario"):
         return ssp
     if setup == "worker" and not fmus:
         return _worker_profile_ssp(ssp, sc.profile.to_csv())
@@ -631,11 +606,12 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
     if setup not in SETUPS:
         raise ValueError(f"setup = {setup!r}; allowed: {', '.join(SETUPS)}")
     fmus = checked_substitutes(fmus)
-    ssp, sc, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params, fmus)
+    ssp, resolved, values, n = prepare_run(ssp, scenario, strategy, step, stop_time, check, params, fmus)
+    sc = resolved.scenario
     messages = io.StringIO()
     rows: list[dict[str, Any]] = []
     with tempfile.TemporaryDirectory(prefix="wallmo_run_") as tmp:
-        run_ssp = ssp_with_profile(ssp, sc, scenario, params, Path(tmp), fmus, setup)
+        run_ssp = ssp_with_profile(ssp, resolved, Path(tmp), fmus, setup)
         logged = io.StringIO()                  # fmpy's logger prints the FMUs' messages
         log: list[tuple[str, int, str]] = []    # the candidates' messages, by our logger
         reuse = unpacked_once() if setup == "worker" and not fmus else contextlib.nullcontext()
@@ -653,12 +629,11 @@ def run_fmpy(ssp: str | os.PathLike, scenario: str = scenarios.DEFAULT_SCENARIO,
                 raise RunError(f"{said} (before the first step)", None, call) from None
             data = rows_as_result(rows, sc.step)
             raise RunError(f"{said}; stopped at t = {done * sc.step:.6g} s, after {done} of {n} steps",
-                           data, call, finish_run("fmpy", ssp, scenario, strategy, sc, values, params, data,
-                                                  messages.getvalue(), fmus, n)) from None
+                           data, call, finish_run("fmpy", ssp, resolved, values, data, messages.getvalue(),
+                                                  fmus, n)) from None
     if len(raw) != n:
         raise RunError(f"fmpy took {len(raw)} steps where {n} were expected")
-    return finish_run("fmpy", ssp, scenario, strategy, sc, values, params, align_fmpy(raw, sc.step),
-                      messages.getvalue(), fmus)
+    return finish_run("fmpy", ssp, resolved, values, align_fmpy(raw, sc.step), messages.getvalue(), fmus)
 
 
 def checked_substitutes(fmus: Mapping[str, str | os.PathLike] | None) -> dict[str, Path]:

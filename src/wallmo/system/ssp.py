@@ -2,7 +2,7 @@
 
 fmpy's SSP master ignores the SSD's ParameterBindings and turns Boolean .ssv
 strings into True, so :func:`fmpy_parameter_set` builds the typed parameter
-set it needs from :func:`scenario_values` or :func:`read_ssv`.  fmpy also
+set it needs from :func:`fmu_values` or :func:`read_ssv`.  fmpy also
 silently wires a dangling connection to a wrong source: :func:`check_ssp`
 checks an SSP before it runs.  The build (:mod:`wallmo.system.fmu_build`) uses the same functions to
 write the SSP.
@@ -108,49 +108,38 @@ def embed_profile_in_ssp(ssp: Path | str, csv_path: Path | str, out_ssp: Path | 
     return Path(out_ssp)
 
 
-def scenario_values(name: str, core=None, **params: Any) -> dict[str, Any]:
-    """Typed SSP parameter values ('component.variable' -> value) of a scenario.
+def fmu_values(sc, joystick_id: int | None) -> dict[str, Any]:
+    """Typed SSP parameter values ('component.variable' -> value) of Scenario ``sc``.
 
-    ``params`` are the scenario builder's keywords (see wallmo.scenarios.get).
+    ``joystick_id``: the id by which the joystick FMU plays it (its built-in stick, or an
+    operator in the loop told the task), None if the joystick plays a profile embedded in it.
     The controller strategy is not part of a scenario: set 'controller.strategy'.
     """
-    core = core if core is not None else _package()
-    sc = core.scenarios.get(name, **params)
-    ids = {v: k for k, v in core.scenarios.SCENARIO_IDS.items()}
     values: dict[str, Any] = {f"plant.q{i + 1}_0": float(sc.q0[i]) for i in range(3)}
     values["plant.payload"] = float(sc.payload)
     values["plant.h_int"] = float(sc.h_int)
     values["plant.setpoint_mode"] = values["controller.setpoint_mode"] = int(sc.setpoint_mode)
     for key, v in zip(("move", "slide", "lift"), sc.s_max):
         values[f"controller.s_max_{key}"] = float(v)
+    if joystick_id is not None:
+        values["joystick.scenario"] = joystick_id
     if sc.operator is not None:
         # the operator in the loop plays no profile: the joystick is told the task and speeds
-        values["joystick.scenario"] = ids[name]
         values["joystick.rail_x"] = float(sc.operator.rail_x)
         values["joystick.seat_y"] = float(sc.operator.seat_y)
         values["joystick.reaction_delay"] = float(sc.operator.delay)
         for key in ("move", "slide", "lift"):      # the speeds the operator expects: the controller's
             values[f"joystick.s_max_{key}"] = values[f"controller.s_max_{key}"]
-    elif name in ids and (not params or plays_builtin_profile(name, sc, core)):
-        values["joystick.scenario"] = ids[name]
     return values
 
 
-def plays_builtin_profile(name: str, sc, core=None) -> bool:
-    """Whether the joystick FMU's built-in scenario ``name`` plays the stick of Scenario ``sc``:
-    a parameter such as the payload or the step leaves the stick as it is, so no per-run copy of
-    the FMU with the profile embedded is needed."""
+def scenario_values(name: str, core=None) -> dict[str, Any]:
+    """:func:`fmu_values` of the built-in scenario ``name`` with its defaults, as the SSP's
+    parameter sets hold them (``core``: the core whose scenarios define them, by default the
+    package).  A run's values, with its parameters, are :mod:`.resolved_scenario`'s."""
     core = core if core is not None else _package()
-    if name not in core.scenarios.SCENARIO_IDS.values() or sc.operator is not None:
-        return False
-    # the CSV text an embedded copy would hold (full precision, -0.0 kept): equal text, equal run
-    return sc.profile.to_csv() == _builtin_profile_csv(core, name)
-
-
-@functools.lru_cache(maxsize=16)
-def _builtin_profile_csv(core, name: str) -> str:
-    """The stick profile the joystick FMU plays for its scenario ``name``, as CSV text."""
-    return core.scenarios.get(name).profile.to_csv()
+    ids = {v: k for k, v in core.scenarios.SCENARIO_IDS.items()}
+    return fmu_values(core.scenarios.get(name), ids.get(name))
 
 
 def _ssv_value_element(value: Any) -> tuple[str, str]:

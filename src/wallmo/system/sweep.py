@@ -410,12 +410,12 @@ def plot_summary(rows: Sequence[dict[str, Any]], path: str | os.PathLike, title:
 
 def check_cases(cases: Sequence[SweepCase]) -> None:
     """Raise ValueError for a case the scenario refuses (unknown names, a step <= 0, ...),
-    before any case runs; values only the FMUs check (e.g. the payload range) are left to the run."""
-    from ..controller import strategy_name
+    before any case runs, as its run resolves it; values only the FMUs check (e.g. the payload
+    range) are left to the run."""
+    from .resolved_scenario import resolve
 
     for c in cases:
         params: dict[str, Any] = {"payload": c.payload, "step": c.step}
         if c.h_int is not None:
             params["h_int"] = c.h_int
-        scenarios.get(c.scenario, **params)
-        strategy_name(c.strategy)
+        resolve(c.scenario, c.strategy, params)
