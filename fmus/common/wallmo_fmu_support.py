@@ -15,8 +15,8 @@ Each slave imports it with one plain line,
   already imported module's namespace (whose unzip folder may be gone by then): a
   plain import is served from sys.modules, so that is harmless.
 
-Besides the helpers (Var, declare, load_core, range_error, first_error, range_checks, checked_error,
-failure, step_error, log_error, log_warning) this holds the FMI glue the slaves share: WallMoSlave
+Besides the helpers (Var, declare, load_core, load_defaults, default_experiment, range_error,
+first_error, range_checks, checked_error, failure, step_error, log_error, log_warning) this holds the FMI glue the slaves share: WallMoSlave
 (parameter check at exit_initialization_mode, input and step checks in
 do_step) and CoreStateSlave (FMU state get/set of a core object).
 """
@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import math
 import sys
 from abc import ABCMeta
@@ -37,6 +38,12 @@ from pythonfmu.enums import Fmi2Status
 #: Folder of the bundled core inside the FMU's resources (never named ``wallmo``:
 #: pythonfmu puts resources/ on the host's sys.path).
 CORE_DIR = "_wallmo_core"
+#: The FMU's defaults in its resources, written by the build from the default scenario (the
+#: plant and the controller bundle no scenarios): {"scenario": its name, "start": {parameter:
+#: start value}, "experiment": {"start_time", "stop_time", "step_size"} [s]}.
+DEFAULTS_FILE = "wallmo_defaults.json"
+#: The core modules these helpers use, as ``core.<name>`` (the build bundles them in every FMU).
+CORE_MODULES = ("params",)
 
 
 class Var(NamedTuple):
@@ -112,13 +119,17 @@ def load_core(resources: str, fmu: str):
     return sys.modules[name]
 
 
-def default_experiment(core) -> DefaultExperiment:
-    """modelDescription.xml's DefaultExperiment: the default scenario (install) as wallmo runs
-    it, from 0 s to its last whole step at the default communication step, so that a tool run
-    without options (``fmpy simulate WallMoPlant.fmu``) runs the documented case."""
-    sc = core.scenarios.get(core.scenarios.DEFAULT_SCENARIO)
-    return DefaultExperiment(start_time=0.0, stop_time=round(sc.n_steps * sc.step, 12),
-                             step_size=sc.step)
+def load_defaults(resources: str) -> dict:
+    """The FMU's defaults (DEFAULTS_FILE) in ``resources``."""
+    return json.loads((Path(resources) / DEFAULTS_FILE).read_text(encoding="utf-8"))
+
+
+def default_experiment(defaults: dict) -> DefaultExperiment:
+    """modelDescription.xml's DefaultExperiment from the FMU's ``defaults``: the default scenario
+    (install) as wallmo runs it, so that a tool run without options (``fmpy simulate
+    WallMoPlant.fmu``) runs the documented case."""
+    ex = defaults["experiment"]
+    return DefaultExperiment(start_time=ex["start_time"], stop_time=ex["stop_time"], step_size=ex["step_size"])
 
 
 def range_error(v: Var, value: Any) -> Optional[str]:
@@ -259,7 +270,8 @@ class WallMoSlave(Fmi2Slave, metaclass=SlaveClass):
     """FMI glue common to the WallMo slaves, around one core object ``self._model``.
 
     A subclass calls ``super().__init__(fmu_tag, variables, **kwargs)`` (this loads
-    ``self._core`` and the table ``self._vars``), sets its variables' attributes,
+    ``self._core`` and the table ``self._vars``, and sets the parameters of the default
+    scenario from the FMU's defaults), sets its other variables' attributes,
     calls ``self._declare()`` and defines
 
     * ``_make()``: the core object from the parameter values (raises ValueError on bad ones),
@@ -282,7 +294,10 @@ class WallMoSlave(Fmi2Slave, metaclass=SlaveClass):
         super().__init__(**kwargs)
         _drop_repeated_path(self.resources)
         self._core = load_core(self.resources, fmu_tag)
-        self.default_experiment = default_experiment(self._core)
+        defaults = load_defaults(self.resources)
+        self.default_experiment = default_experiment(defaults)
+        for name, value in defaults["start"].items():    # the parameters the default scenario sets
+            setattr(self, name, value)
         self._vars: tuple[Var, ...] = variables(self._core)
         self._model = None
         self._failed: Optional[str] = None

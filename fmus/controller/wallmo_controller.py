@@ -4,13 +4,17 @@ Turns the operator's joystick (mode, alpha, knob) and the measured joint state
 into joint-speed references qd_ref1..3 (path generator + operational-space
 P control, paper Sections 4-5).  It holds (qd_ref = 0) until it has seen a
 valid plant state, so the 0.0 inputs a master sends before its first exchange
-are harmless.  Defaults give the install scenario.
+are harmless.  Defaults give the install scenario (the build writes them into the FMU's
+resources).
 """
 from __future__ import annotations
 
 from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, log_warning, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "controller"
+#: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
+#: import, nothing else (no joystick, operator or scenarios), and refuses a use not listed here.
+CORE_MODULES = ("controller", "drives", "params", "prediction", "primitives", "signals", "strategies")
 
 
 def variables(core) -> tuple[Var, ...]:
@@ -70,14 +74,12 @@ class WallMoController(CoreStateSlave):
     description = "WallMo controller: joystick path generator with joint-speed references"
 
     def __init__(self, **kwargs):
+        # sets the parameters s_max_move, s_max_slide, s_max_lift, setpoint_mode: the default scenario's
         super().__init__(FMU_TAG, variables, **kwargs)
         self._inputs = self._core.controller.Inputs   # (mode, alpha, knob, q, qd, tau, sat)
-        install = self._core.scenarios.get("install")
         self.strategy = 0
-        self.s_max_move, self.s_max_slide, self.s_max_lift = (float(v) for v in install.s_max)
         self.Kp_x, self.Kp_y, self.Kp_theta = (float(v) for v in self._core.params.DEFAULT.kp_os)
         self.delay_steps = self._core.prediction.JACOBI_DELAY
-        self.setpoint_mode = int(install.setpoint_mode)
         self.mode = 0
         self.alpha = self.knob = 0.0
         self.q1 = self.q2 = self.q3 = 0.0

@@ -18,6 +18,9 @@ from pathlib import Path
 from wallmo_fmu_support import end_of_slave_file, Var, WallMoSlave  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "joystick"
+#: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
+#: import, nothing else (neither the plant nor the controller), and refuses a use not listed here.
+CORE_MODULES = ("joystick", "operator", "primitives", "scenarios", "signals")
 #: CSV in the FMU's resources used when scenario = 0 and profile_file is empty
 #: (written by build_fmus.embed_profile into a per-run copy of the FMU).
 DEFAULT_PROFILE = "default_profile.csv"
@@ -78,11 +81,10 @@ class WallMoJoystick(WallMoSlave):
     description = "WallMo joystick: operator profile playback (mode, deflection, speed knob)"
 
     def __init__(self, **kwargs):
-        super().__init__(FMU_TAG, variables, **kwargs)
+        super().__init__(FMU_TAG, variables, **kwargs)     # sets scenario: the default scenario's id
         self._embedded = Path(self.resources) / DEFAULT_PROFILE
-        sc = self._core.scenarios
-        default_id = next(k for k, v in sc.SCENARIO_IDS.items() if v == sc.DEFAULT_SCENARIO)
-        self.scenario = 0 if self._embedded.is_file() else default_id
+        if self._embedded.is_file():
+            self.scenario = 0
         self.profile_file = ""
         for name, value in _operator_defaults(self._core).items():
             setattr(self, name, float(value))

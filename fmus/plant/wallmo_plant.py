@@ -3,13 +3,17 @@
 Joint order (q1 revolute [rad], q2 prismatic [m], q3 revolute [rad]).  The
 plant integrates the arm with its velocity-PID drives, holding the joint-speed
 references qd_ref1..3 over each communication step.  Defaults give the install
-scenario.  The core is the copy bundled in this FMU's resources.
+scenario (the build writes them into the FMU's resources).  The core is the copy of
+CORE_MODULES and what they import bundled in this FMU's resources.
 """
 from __future__ import annotations
 
 from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var  # bundled under a private name by build_fmus.py
 
 FMU_TAG = "plant"
+#: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
+#: import, nothing else (the arm's side only), and refuses a use of the core not listed here.
+CORE_MODULES = ("drives", "dynamics", "params", "plant")
 
 
 def variables(core) -> tuple[Var, ...]:
@@ -22,7 +26,7 @@ def variables(core) -> tuple[Var, ...]:
             p.PAYLOAD_RANGE[0], p.PAYLOAD_RANGE[1]),
         Var("h_int", "Real", "parameter", "Largest internal RK4 step (> 0): each communication step h "
             f"is split into ceil(h/h_int) equal substeps (one if h <= h_int), at most "
-            f"{core.plant.MAX_SUBSTEPS}", "s", core.plant.H_INT_MIN, core.plant.H_INT_MAX),
+            f"{core.plant.MAX_SUBSTEPS}", "s", p.H_INT_MIN, p.H_INT_MAX),
     ]
     out += per_joint(core, "qd_ref{i}", "Real", "input", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
     out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint} (end stops at its range)",
@@ -65,12 +69,8 @@ class WallMoPlant(CoreStateSlave):
     description = "WallMo glass-panel mounting robot: 3-joint arm dynamics with velocity-PID drives"
 
     def __init__(self, **kwargs):
+        # sets the parameters q1_0..q3_0, payload, h_int, setpoint_mode: the default scenario's
         super().__init__(FMU_TAG, variables, **kwargs)
-        install = self._core.scenarios.get("install")
-        self.q1_0, self.q2_0, self.q3_0 = (float(v) for v in install.q0)
-        self.payload = float(install.payload)
-        self.h_int = float(install.h_int)
-        self.setpoint_mode = int(install.setpoint_mode)
         self.qd_ref1 = self.qd_ref2 = self.qd_ref3 = 0.0
         self._declare()
 
@@ -79,7 +79,7 @@ class WallMoPlant(CoreStateSlave):
         including a start pose the drives cannot hold against gravity)."""
         plant = self._core.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload,
                                        h_int=self.h_int, setpoint=int(self.setpoint_mode))
-        problem = self._core.limits.hold_problem(plant.q, plant.p)
+        problem = self._core.dynamics.hold_problem(plant.q, plant.p)
         if problem:
             raise ValueError(problem)
         return plant

@@ -26,8 +26,7 @@ from typing import Any, Sequence
 
 from . import scenarios
 from .controller import STRATEGY_IDS
-from .params import PAYLOAD_RANGE
-from .plant import H_INT_MAX, H_INT_MIN
+from .params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
 from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
 from .system.text import table_cell
 

@@ -16,6 +16,9 @@ The paper gives Table 4 and says "constructed using the procedure in Craig
 
 Units: q in (rad, m, rad), qd in (rad/s, m/s, rad/s), tau in (N.m, N, N.m).
 
+The statics of a start pose is here too: :func:`hold_problem` says whether the drives can
+hold it against gravity.
+
 All functions are closed-form scalar code on floats and tuples (3x3 numpy
 calls cost more than the arithmetic at this size, and the FMUs run the
 standard library only); :mod:`wallmo.arrays` has M(q), V, g, F, the inverse
@@ -26,7 +29,7 @@ from __future__ import annotations
 import math
 from typing import Callable, NamedTuple, Sequence
 
-from .params import DEFAULT, RobotParams
+from .params import DEFAULT, JOINT_EFFORT_UNITS, JOINT_NAMES, RobotParams
 
 
 def mass_matrix_terms(q2: float, s3: float, c3: float, p: RobotParams = DEFAULT):
@@ -132,3 +135,19 @@ def _build_model(p: RobotParams) -> ArmModel:
         return v1 + g1, vv2 + g2, v3 + g3
 
     return ArmModel(mass, bias, gravity)
+
+
+def hold_problem(q: Sequence[float], p: RobotParams = DEFAULT) -> str | None:
+    """Why the drives cannot hold joints q at rest against gravity with payload p.m3, or None.
+
+    At rest a drive holds its joint with the gravity effort g_i(q); beyond its
+    limit the arm falls from the start (the plant's drives saturate at t = 0).
+    """
+    g = arm_model(p).gravity(q[0], q[1], q[2])
+    for i in range(3):
+        if abs(g[i]) > p.tau_max[i]:
+            return (f"start pose ({q[0]:.6g} rad, {q[1]:.6g} m, {q[2]:.6g} rad) cannot be held with a "
+                    f"{p.m3:g} kg payload: the {JOINT_NAMES[i]} drive needs {abs(g[i]):.4g} "
+                    f"{JOINT_EFFORT_UNITS[i]} against gravity, more than its limit of "
+                    f"{p.tau_max[i]:g} {JOINT_EFFORT_UNITS[i]}")
+    return None

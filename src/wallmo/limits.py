@@ -53,7 +53,7 @@ from typing import Sequence
 
 from .dynamics import arm_model
 from .kinematics import inverse, solve_jacobian
-from .params import DEFAULT, JOINT_EFFORT_UNITS, JOINT_NAMES, PAYLOAD_RANGE, RobotParams
+from .params import DEFAULT, PAYLOAD_RANGE, RobotParams
 
 #: Distance the reference keeps from Table 3's limits [rad, m, rad].  It covers
 #: the overshoot of the measured joints past their reference (tracking lag,
@@ -86,22 +86,6 @@ def gravity_load(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, f
         for i in range(3):
             out[i] = max(out[i], abs(g[i]) / p.tau_max[i])
     return (out[0], out[1], out[2])
-
-
-def hold_problem(q: Sequence[float], p: RobotParams = DEFAULT) -> str | None:
-    """Why the drives cannot hold joints q at rest against gravity with payload p.m3, or None.
-
-    At rest a drive holds its joint with the gravity effort g_i(q); beyond its
-    limit the arm falls from the start (the plant's drives saturate at t = 0).
-    """
-    g = arm_model(p).gravity(q[0], q[1], q[2])
-    for i in range(3):
-        if abs(g[i]) > p.tau_max[i]:
-            return (f"start pose ({q[0]:.6g} rad, {q[1]:.6g} m, {q[2]:.6g} rad) cannot be held with a "
-                    f"{p.m3:g} kg payload: the {JOINT_NAMES[i]} drive needs {abs(g[i]):.4g} "
-                    f"{JOINT_EFFORT_UNITS[i]} against gravity, more than its limit of "
-                    f"{p.tau_max[i]:g} {JOINT_EFFORT_UNITS[i]}")
-    return None
 
 
 def violations(q: Sequence[float], p: RobotParams = DEFAULT) -> tuple[float, ...]:

@@ -103,3 +103,15 @@ JOINT_KINDS = ("revolute", "prismatic", "revolute")
 JOINT_UNITS = ("rad", "m", "rad")
 JOINT_SPEED_UNITS = ("rad/s", "m/s", "rad/s")
 JOINT_EFFORT_UNITS = ("N.m", "N", "N.m")
+
+# The plant's internal RK4 step h_int: here, beside the parameters that bound it, so that the
+# scenarios (and the FMUs that play them) check a scenario's h_int without importing the plant.
+#: Largest internal step [s] accepted.  RK4's linear stability limit of the
+#: arm + drives, over the poses where the drives can hold 40-130 kg, is
+#: 3.09 ms (40 kg, fastest mode 864 rad/s, zeta 0.43; see
+#: :func:`wallmo.arrays.rk4_stability_limit`); 2 ms keeps a margin for saturation switching.
+H_INT_MAX = 2e-3
+#: Smallest internal step [s] accepted by the plant FMU: h_int must be > 0, and FMI has no open
+#: bounds, so its declared min is the smallest step worth taking (1 ms is split into at most
+#: 1000 substeps).
+H_INT_MIN = 1e-6

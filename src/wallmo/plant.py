@@ -27,18 +27,9 @@ from typing import Sequence
 from .drives import HELD, setpoint_mode, solve_active, solve_drives
 from .dynamics import arm_model
 from .kinematics import check_joint_limits, forward
-from .params import DEFAULT, RobotParams
+from .params import DEFAULT, H_INT_MAX, RobotParams
 from .state import Field, Stateful
 
-#: Largest internal step [s] accepted.  RK4's linear stability limit of the
-#: arm + drives, over the poses where the drives can hold 40-130 kg, is
-#: 3.09 ms (40 kg, fastest mode 864 rad/s, zeta 0.43; see
-#: :func:`wallmo.arrays.rk4_stability_limit`); 2 ms keeps a margin for saturation switching.
-H_INT_MAX = 2e-3
-#: Smallest internal step [s] accepted by the plant FMU: h_int must be > 0, and FMI has no open
-#: bounds, so its declared min is the smallest step worth taking (1 ms is split into at most
-#: 1000 substeps).
-H_INT_MIN = 1e-6
 #: Most RK4 substeps one step may take: a step that would need more is refused
 #: (at h_int = 1 ms, 100 s; it keeps a mistyped step from hanging the caller).
 MAX_SUBSTEPS = 100_000

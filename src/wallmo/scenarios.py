@@ -42,8 +42,7 @@ from .drives import HELD, SETPOINT_MODES
 from .joystick import Profile
 from .kinematics import check_joint_limits, forward
 from .operator import REACTION_DELAY, REACTION_DELAY_MAX, Operator
-from .params import DEFAULT
-from .plant import H_INT_MAX, H_INT_MIN
+from .params import DEFAULT, H_INT_MAX, H_INT_MIN
 from .primitives import OPERATOR_S_MAX, Mode
 
 #: Start joints of the paper's Lift simulation (panel vertical) [rad, m, rad].

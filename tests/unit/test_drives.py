@@ -8,8 +8,8 @@ import pytest
 from wallmo import arrays, dynamics
 from wallmo.arrays import rk4_stability_limit
 from wallmo.drives import solve_drives
-from wallmo.params import DEFAULT
-from wallmo.plant import H_INT_MAX, Plant
+from wallmo.params import DEFAULT, H_INT_MAX
+from wallmo.plant import Plant
 from wallmo.scenarios import LIFT_Q0, get
 from wallmo.simulation import simulate_scenario
 

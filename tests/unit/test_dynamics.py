@@ -7,6 +7,7 @@ from scipy.integrate import solve_ivp
 
 from wallmo import arrays, dynamics
 from wallmo.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.scenarios import LIFT_Q0
 
 from .test_kinematics import random_joints
 
@@ -110,3 +111,10 @@ def test_inverse_and_forward_dynamics_agree():
         qd, qdd = rng.normal(size=3), rng.normal(size=3)
         tau = arrays.inverse_dynamics(q, qd, qdd)
         assert np.allclose(arrays.forward_dynamics(q, qd, tau), qdd, rtol=1e-10, atol=1e-10)
+
+
+def test_hold_problem_names_the_drive_and_the_payload():
+    assert dynamics.hold_problem(LIFT_Q0, DEFAULT.with_payload(130.0)) is None
+    msg = dynamics.hold_problem((0.0, 1.2, 1.5), DEFAULT.with_payload(130.0))
+    assert msg.startswith("start pose (0 rad, 1.2 m, 1.5 rad) cannot be held with a 130 kg payload: "
+                          "the q1 drive needs ") and "more than its limit of 1000 N.m" in msg

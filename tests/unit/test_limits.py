@@ -1,4 +1,4 @@
-"""The joint-limit guard (wallmo.limits): safe workspace, path segment, braking, lead, hold check."""
+"""The joint-limit guard (wallmo.limits): safe workspace, path segment, braking, lead."""
 from __future__ import annotations
 
 import math
@@ -187,13 +187,6 @@ def test_measured_joints_running_ahead_slow_the_path():
     _, _, sd_ref = limits.guard_path(LIFT, s_prev=0.0, lead=0, s=1.0 * H, s_dot=1.0, xe0=xe0, h=H, q=q_ref)
     _, _, sd_meas = limits.guard_path(LIFT, s_prev=0.0, lead=0, s=1.0 * H, s_dot=1.0, xe0=xe0, h=H, q=ahead)
     assert sd_ref == 1.0 and 0 < sd_meas < 0.2
-
-
-def test_hold_problem_names_the_drive_and_the_payload():
-    assert limits.hold_problem(LIFT_Q0, DEFAULT.with_payload(130.0)) is None
-    msg = limits.hold_problem((0.0, 1.2, 1.5), DEFAULT.with_payload(130.0))
-    assert msg.startswith("start pose (0 rad, 1.2 m, 1.5 rad) cannot be held with a 130 kg payload: "
-                          "the q1 drive needs ") and "more than its limit of 1000 N.m" in msg
 
 
 @pytest.mark.parametrize("mode, alpha", [(1, 1.0), (1, -1.0), (2, 1.0), (2, -1.0), (3, 1.0), (3, -1.0)])

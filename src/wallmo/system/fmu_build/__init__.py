@@ -1,8 +1,9 @@
 """Building WallMo's three FMUs and the SSP: the library behind ``build_fmus.py`` and ``wallmo build``.
 
 * :mod:`.sources`: where the core and the checkout's fmus/ and ssp/ are.
-* :mod:`.bundle`: what goes into an FMU's resources/ (the core, the shared helpers, the
-  staged slave) and the check that it needs only the standard library.
+* :mod:`.bundle`: what goes into an FMU's resources/ (the core modules its slave reaches, the
+  shared helpers, the staged slave) and the check that it needs only the standard library.
+* :mod:`.defaults`: an FMU's defaults (the default scenario's start values, its DefaultExperiment).
 * :mod:`.loaders`: the slaves and the bundled core imported in the build's process.
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
 * :mod:`.ssd`: ssp/ generated from the slaves and the scenarios; the SSP archive packed.
@@ -16,8 +17,10 @@
 
 The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp`.
 """
-from .bundle import (BUNDLE_INIT, BUNDLED_CORE, CORE_DIR, SLAVE_IMPORTS, SUPPORT_IMPORT, core_bundle_id,  # noqa: F401
-                     core_files, import_problems, module_name, stage_slave_source, support_module_name)
+from .bundle import (BUNDLE_INIT, CORE_DIR, CORE_MODULES, DEFAULTS_FILE, MANIFEST, SLAVE_IMPORTS,  # noqa: F401
+                     SUPPORT_IMPORT, bundle_summary, bundled_modules, core_bundle_id, core_files, import_problems,
+                     module_name, stage_slave_source, support_module_name)
+from .defaults import defaults_json, fmu_defaults  # noqa: F401
 from .documentation import INDEX_HTML, index_html  # noqa: F401
 from .incremental import SSP_NAME, STATE_FILE, build_all, build_fmu, file_sha256, fmu_inputs_hash  # noqa: F401
 from .loaders import initial_dependencies, load_bundled_core, load_slave, load_support, variables  # noqa: F401

@@ -20,8 +20,9 @@ from filelock import FileLock
 
 from .. import fmi_status
 from ..ssp import check_ssp, read_zip, write_zip
-from .bundle import CORE_DIR, SLAVE_IMPORTS, check_imports, core_bundle_id, core_files, digest, refuse, \
-    stage_slave_source, support_module_name, support_problems
+from .bundle import CORE_DIR, DEFAULTS_FILE, MANIFEST, SLAVE_IMPORTS, check_imports, core_bundle_id, core_files, \
+    digest, manifest, refuse, stage_slave_source, support_module_name, support_problems
+from .defaults import defaults_json
 from .documentation import documentation_entries
 from .loaders import initial_dependencies, load_bundled_core, variables
 from .model_description import postprocess_model_description
@@ -71,15 +72,17 @@ def _pythonfmu_version() -> str:
 def fmu_inputs_hash(model: str, core_src: Path = CORE_SRC, windows: bool = False,
                     portable: bool = False) -> str:
     """Hash of everything an FMU is built from (``windows``: with the Windows front end;
-    ``portable``: with both front ends and the bundled runtimes)."""
+    ``portable``: with both front ends and the bundled runtimes): of the core, the modules it
+    bundles and its defaults (a module it does not bundle is no input)."""
     windows = windows or portable
     chunks = [model.encode(), SLAVES[model].read_bytes(), SUPPORT.read_bytes(), *build_code(),
               _pythonfmu_version().encode(), FMI_STATUS_SRC.read_bytes(), fmi_status.compiler_id().encode(),
               (fmi_status.windows_compiler_id() if windows else "win64: pythonfmu's DLL").encode(),
               (f"portable: {runtime_id('linux64')}; {runtime_id('win64')}" if portable
                else str(fmi_status.build_python_library())).encode()]
-    for rel, data in core_files(core_src):
+    for rel, data in core_files(model, core_src):
         chunks += [rel.encode(), data]
+    chunks.append(defaults_json(model, load_bundled_core(core_src)))
     return digest(chunks)
 
 
@@ -129,10 +132,14 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         tmp = Path(tmp)
         stage = tmp / "stage"
         core_dir = stage / CORE_DIR
-        for rel, data in core_files(core_src):
+        files = core_files(model, core_src)
+        for rel, data in files:
             (core_dir / rel).parent.mkdir(parents=True, exist_ok=True)
             (core_dir / rel).write_bytes(data)
-        (core_dir / "BUNDLE_ID").write_text(core_bundle_id(core_src) + "\n")
+        (core_dir / "BUNDLE_ID").write_text(core_bundle_id(model, core_src) + "\n")
+        (core_dir / MANIFEST).write_bytes(manifest(files))
+        defaults = stage / DEFAULTS_FILE
+        defaults.write_bytes(defaults_json(model, load_bundled_core(core_src)))
         # the slave imports the helpers bundled beside it under their private name
         support_data = SUPPORT.read_bytes()
         private = support_module_name(support_data)
@@ -147,7 +154,8 @@ def build_fmu(model: str, out_dir: Path | str = "build", force: bool = False,
         code = ("import sys; from pythonfmu import FmuBuilder; "
                 "FmuBuilder.build_FMU(sys.argv[1], dest=sys.argv[2], project_files=sys.argv[3:], "
                 "canGetAndSetFMUstate=True, canSerializeFMUstate=True)")
-        proc = subprocess.run([sys.executable, "-c", code, str(script), str(raw), str(core_dir), str(support)],
+        proc = subprocess.run([sys.executable, "-c", code, str(script), str(raw), str(core_dir), str(support),
+                               str(defaults)],
                               cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0 or not raw.is_file():
             raise RuntimeError(f"pythonfmu failed to build {model}:\n{proc.stdout}\n{proc.stderr}")

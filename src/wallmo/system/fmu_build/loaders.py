@@ -34,9 +34,10 @@ def _import_private(name: str, path: Path, package_dir: Path | None = None):
 
 
 def load_bundled_core(core_src: Path = CORE_SRC):
-    """The bundled core (core_files) imported privately, as an FMU imports it: the package
-    file BUNDLE_INIT over the modules of ``core_src`` (the host's ``wallmo`` is untouched)."""
-    name = f"_wallmo_core_build_{core_bundle_id(core_src)}"
+    """What any FMU bundles of the core (core_files) imported privately, as an FMU imports it:
+    the package file BUNDLE_INIT over the modules of ``core_src`` (the host's ``wallmo`` is
+    untouched)."""
+    name = f"_wallmo_core_build_{core_bundle_id(None, core_src)}"
     if name not in sys.modules:
         spec = importlib.machinery.ModuleSpec(name, None, is_package=True)
         spec.submodule_search_locations = [str(core_src)]
@@ -44,7 +45,7 @@ def load_bundled_core(core_src: Path = CORE_SRC):
         sys.modules[name] = core
         try:
             exec(compile(BUNDLE_INIT, f"<{CORE_DIR}/__init__.py>", "exec"), core.__dict__)
-            for rel, _ in core_files(core_src):
+            for rel, _ in core_files(None, core_src):
                 if rel != "__init__.py":
                     importlib.import_module(f"{name}.{module_name(rel)}")
         except BaseException:

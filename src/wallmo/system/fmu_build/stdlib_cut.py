@@ -176,7 +176,7 @@ def bundle_roots() -> list[tuple[str, Module]]:
     import pythonfmu        # here, not at the top: only a portable build needs it
 
     roots = [(path.stem, Module(path.read_bytes(), False)) for path in (*SLAVES.values(), SUPPORT)]
-    for rel, data in core_files():
+    for rel, data in core_files(None):         # what any FMU bundles: the runtime is shared
         roots.append((".".join(filter(None, [CORE_DIR, module_name(rel)])), Module(data, rel.endswith("__init__.py"))))
     for path in sorted(Path(pythonfmu.__file__).parent.glob("*.py")):
         name = "pythonfmu" if path.stem == "__init__" else f"pythonfmu.{path.stem}"
