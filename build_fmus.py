@@ -4,8 +4,8 @@
     python build_fmus.py --embed-profile my.csv build/WallMoJoystick-my.fmu
 
 Outputs in ``build/``: WallMoPlant.fmu, WallMoController.fmu, WallMoJoystick.fmu
-and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv); ``ssp/``
-is regenerated from the slaves and the scenarios.  The build itself is the
+and WallMo.ssp (SystemStructure.ssd, resources/*.fmu, resources/*.ssv), then the
+core modules each FMU bundles; ``ssp/`` is regenerated from the slaves and the scenarios.  The build itself is the
 package :mod:`wallmo.system.fmu_build`; this script is its command line.
 """
 from __future__ import annotations
@@ -20,7 +20,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "src"))
 
-from wallmo.system.fmu_build import ROOT, SLAVES, build_all  # noqa: E402
+from wallmo.system.fmu_build import ROOT, SLAVES, build_all, bundle_summary  # noqa: E402
 from wallmo.system.ssp import embed_profile  # noqa: E402
 
 
@@ -40,6 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         paths = build_all(args.out, args.force)
         for p in paths.values():
             print(p)
+        for line in bundle_summary():
+            print(line)
         if args.reference:
             from wallmo.system.reference import write_all
             for p in write_all({m: paths[m] for m in SLAVES}, ROOT):

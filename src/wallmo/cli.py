@@ -443,13 +443,17 @@ def cmd_accept(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    """The built files, and what was rebuilt (or that everything was up to date)."""
+    """The built files, the core modules each FMU bundles, and what was rebuilt (or that
+    everything was up to date)."""
+    from .system.fmu_build import bundle_summary
     from .system.project import ensure_built
 
     rebuilt: list[str] = []
     paths = ensure_built(force=args.force, rebuilt=rebuilt)
     for p in paths.values():
         print(p)
+    for line in bundle_summary():
+        print(line)
     print(f"rebuilt {', '.join(rebuilt)}" if rebuilt else f"up to date: nothing to rebuild in {paths['ssp'].parent}")
     return 0
 

@@ -129,36 +129,6 @@ def test_model_structure_lists_every_output_and_the_initial_unknowns(built, mode
         assert deps                                              # their start depends on parameters
 
 
-def bundle_files(core: Path) -> list[str]:
-    """The files BUNDLED_CORE names under ``core``: <name>.py, or every module of the
-    subpackage <name>/."""
-    out = []
-    for m in fmu_build.BUNDLED_CORE:
-        package = core / m
-        out += ([f"{m}/{f.name}" for f in package.glob("*.py")] if package.is_dir() else [f"{m}.py"])
-    return out
-
-
-@pytest.mark.parametrize("model", MODELS)
-def test_core_bundle_is_exactly_the_modules_the_fmus_run(built, model):
-    names = zipfile.ZipFile(built[model]).namelist()
-    bundled = {n[len("resources/_wallmo_core/"):] for n in names if n.startswith("resources/_wallmo_core/")}
-    assert bundled == set(bundle_files(fmu_build.CORE_SRC)) | {"__init__.py", "BUNDLE_ID"}
-    assert bundled - {"BUNDLE_ID"} == {rel for rel, _ in fmu_build.core_files()}
-    assert "strategies/__init__.py" in bundled and "strategies/robust.py" in bundled   # a subpackage, whole
-    with zipfile.ZipFile(built[model]) as zf:
-        assert zf.read("resources/_wallmo_core/__init__.py") == fmu_build.BUNDLE_INIT
-        for rel in bundle_files(fmu_build.CORE_SRC):
-            assert zf.read(f"resources/_wallmo_core/{rel}") == (fmu_build.CORE_SRC / rel).read_bytes()
-    # the host-side modules (numpy, fmpy, matplotlib, ...) stay out
-    for host in ("simulation.py", "analysis.py", "arrays.py", "study_cases.py", "cli.py"):
-        assert (fmu_build.CORE_SRC / host).is_file() and host not in bundled
-    assert not any(n.startswith("system/") for n in bundled)
-    # never a folder named like the host package: resources/ goes on the host's sys.path
-    assert not any(n.startswith("resources/wallmo/") for n in names)
-    assert not any("__pycache__" in n for n in names)
-
-
 @pytest.mark.parametrize("model", MODELS)
 def test_units_ranges_and_descriptions_come_from_the_slave_table(built, model, core):
     table = {v.name: v for v in fmu_build.variables(model, core)}
@@ -271,47 +241,57 @@ def test_core_importing_outside_the_standard_library_is_refused(tmp_path, code, 
     at = next(i for i, text in enumerate(code.split("\n")) if module.split(".")[0] in text)
     line = append(core / "plant.py", code) + at
     with pytest.raises(ValueError) as e:
-        fmu_build.core_files(core)
+        fmu_build.core_files("WallMoPlant", core)
     msg = str(e.value)
     assert f"{core / 'plant.py'}:{line}: imports {module!r}, which is not in the standard library" in msg, msg
-    assert msg.count("\n") == 1, msg                 # one problem: nothing else in the core is refused
-    # and so no FMU is built from it
+    assert msg.endswith("(plant.py is bundled because wallmo_plant.py declares it in CORE_MODULES)"), msg
+    assert msg.count("\n") == 2, msg                 # one problem: nothing else in the core is refused
+    # and so no FMU is built from it; the joystick, which does not bundle the plant, is not refused
     with pytest.raises(ValueError, match=module):
-        fmu_build.build_fmu("WallMoJoystick", tmp_path / "out", core_src=core)
-    assert not (tmp_path / "out" / "WallMoJoystick.fmu").exists()
+        fmu_build.build_fmu("WallMoPlant", tmp_path / "out", core_src=core)
+    assert not (tmp_path / "out" / "WallMoPlant.fmu").exists()
+    assert "plant.py" not in dict(fmu_build.core_files("WallMoJoystick", core))
 
 
-@pytest.mark.parametrize("code, problem", [
-    ("\n\ndef f():\n    from .simulation import simulate\n", "imports the core module 'simulation', which is not bundled"),
-    ("from . import analysis\n", "imports the core module 'analysis', which is not bundled"),
-    ("from .system import run\n", "imports the core module 'system', which is not bundled"),
-    ("from .. import x\n", "'from .. import x' reaches outside the bundled modules"),
+@pytest.mark.parametrize("code, problem, reason", [
+    # a host-side module imported is bundled, and refused for what it imports
+    ("\n\ndef f():\n    from .simulation import simulate\n",
+     "imports 'numpy'", "(simulation.py is bundled because controller.py:{line} imports it)"),
+    ("from . import analysis\n", "imports 'numpy'", "(analysis.py is bundled because controller.py:{line} imports it)"),
+    ("from .system import run\n", "imports 'numpy'", "(system/run.py is bundled because controller.py:{line} imports it)"),
+    ("from .nowhere import x\n", "{controller}:{line}: imports the core module 'nowhere', which is not bundled: "
+     "{core} has no such module", ""),
+    ("from .. import x\n", "{controller}:{line}: 'from .. import x' reaches outside the bundled modules", ""),
     ("\n\ndef f(name):\n    import importlib\n    return importlib.import_module(name)\n",
-     "imports a module by a computed name, which the build cannot check"),
-])
-def test_core_importing_what_is_not_bundled_is_refused(tmp_path, code, problem):
+     "{controller}:{line}: imports a module by a computed name, which the build cannot check", ""),
+], ids=["simulation", "analysis", "system", "missing", "outside", "computed"])
+def test_core_importing_what_cannot_be_bundled_is_refused(tmp_path, code, problem, reason):
     core = core_copy(tmp_path)
-    append(core / "controller.py", code)
-    with pytest.raises(ValueError, match=re.escape(problem)) as e:
-        fmu_build.core_files(core)
-    assert f"{core / 'controller.py'}:" in str(e.value)
+    line = append(core / "controller.py", code) + max(i for i, text in enumerate(code.split("\n")) if "import" in text)
+    with pytest.raises(ValueError) as e:
+        fmu_build.core_files("WallMoController", core)
+    msg = str(e.value)
+    for text in (problem, reason):
+        assert text.format(controller=core / "controller.py", core=core, line=line) in msg, msg
 
 
 def test_host_side_modules_may_use_anything_and_a_missing_module_is_named(tmp_path):
     core = core_copy(tmp_path)
-    (core / "extra.py").write_text("import fmpy\n")               # not bundled, so fine
+    before = fmu_build.core_files(None, core)
+    (core / "extra.py").write_text("import fmpy\n")               # not reached, so not bundled: fine
     (core / "system" / "extra.py").write_text("from fmpy import simulate_fmu\n")
     assert "import numpy" in (core / "simulation.py").read_text()
-    assert [rel for rel, _ in fmu_build.core_files(core)] == sorted(["__init__.py"] + bundle_files(core))
+    assert fmu_build.core_files(None, core) == before
     (core / "limits.py").unlink()
-    with pytest.raises(ValueError, match=r"has no limits\.py"):
-        fmu_build.core_files(core)
+    with pytest.raises(ValueError, match=re.escape(f"imports the core module 'limits', which is not bundled: "
+                                                   f"{core} has no such module")):
+        fmu_build.core_files("WallMoController", core)
 
 
 def test_the_standard_library_and_relative_imports_of_bundled_modules_pass():
     ok = b"from __future__ import annotations\nimport json, xml.etree.ElementTree\nfrom .params import DEFAULT\n" \
          b"def f():\n    import importlib\n    return importlib.import_module('csv')\n"
-    assert fmu_build.import_problems(ok, "ok.py", bundled=fmu_build.BUNDLED_CORE) == []
+    assert fmu_build.import_problems(ok, "ok.py", bundled={"params"}) == []
     assert fmu_build.import_problems(b"from .params import DEFAULT\n", "slave.py") != []   # no bundle: refused
 
 
@@ -326,7 +306,7 @@ def test_relative_imports_in_a_bundled_subpackage_resolve_against_its_package(tm
     core = core_copy(tmp_path)                       # and through the build: a strategy importing numpy
     line = append(core / "strategies" / "paper.py", "\n\ndef f():\n    import numpy\n")
     with pytest.raises(ValueError, match=re.escape(f"{core / 'strategies' / 'paper.py'}:{line + 3}: imports 'numpy'")):
-        fmu_build.core_files(core)
+        fmu_build.core_files("WallMoController", core)
 
 
 def test_slave_importing_outside_the_standard_library_is_refused(tmp_path, monkeypatch):

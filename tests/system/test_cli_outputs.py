@@ -240,8 +240,10 @@ def test_operator_summary_rows_are_labelled_by_their_scenario(built, tmp_path):
 
 def test_build_says_what_it_rebuilt_or_that_all_is_up_to_date():
     run_ok("build")
-    last = run_ok("build").stdout.splitlines()[-1]
-    assert last.startswith("up to date: nothing to rebuild in ") and last.endswith("build")
+    lines = run_ok("build").stdout.splitlines()
+    assert lines[-1].startswith("up to date: nothing to rebuild in ") and lines[-1].endswith("build")
+    # and which core modules each FMU bundles: the plant only the arm's
+    assert "WallMoPlant.fmu bundles the core modules drives, dynamics, kinematics, params, plant, state" in lines
 
 
 def test_compare_takes_the_master(built, tmp_path):

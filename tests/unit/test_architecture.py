@@ -145,8 +145,8 @@ def test_the_scan_finds_loading_by_path():
 
 
 def test_the_front_end_and_the_shared_helpers_agree_with_the_build_on_names():
-    """CORE_DIR and the front end's file and variable names are typed in C and in the slaves'
-    helpers as well as in the build: the build checks that they agree, and the check can fail."""
+    """CORE_DIR, DEFAULTS_FILE and the front end's file and variable names are typed in C and in
+    the slaves' helpers as well as in the build: the build checks that they agree, and the check can fail."""
     from wallmo.system import fmi_status
     from wallmo.system.fmu_build import FMI_STATUS_SRC, SUPPORT, bundle
 
@@ -158,6 +158,8 @@ def test_the_front_end_and_the_shared_helpers_agree_with_the_build_on_names():
     assert bundle.support_problems(support) == []
     changed = support.replace(f'CORE_DIR = "{bundle.CORE_DIR}"'.encode(), b'CORE_DIR = "_elsewhere"')
     assert changed != support and "CORE_DIR" in bundle.support_problems(changed)[0]
+    changed = support.replace(f'DEFAULTS_FILE = "{bundle.DEFAULTS_FILE}"'.encode(), b'DEFAULTS_FILE = "x.json"')
+    assert changed != support and "DEFAULTS_FILE" in bundle.support_problems(changed)[0]
 
 
 def test_without_the_checkout_the_build_says_what_is_missing(monkeypatch, tmp_path):

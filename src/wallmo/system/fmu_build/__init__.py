@@ -3,6 +3,8 @@
 * :mod:`.sources`: where the core and the checkout's fmus/ and ssp/ are.
 * :mod:`.bundle`: what goes into an FMU's resources/ (the core modules its slave reaches, the
   shared helpers, the staged slave) and the check that it needs only the standard library.
+* :mod:`.reach`: which core modules an FMU bundles (its slave's CORE_MODULES, checked against
+  its ``core.<name>`` uses, and what they import).
 * :mod:`.defaults`: an FMU's defaults (the default scenario's start values, its DefaultExperiment).
 * :mod:`.loaders`: the slaves and the bundled core imported in the build's process.
 * :mod:`.model_description`: pythonfmu's modelDescription.xml completed (units, ranges, ...).
