@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import re
-import shutil
 import subprocess
 import sys
 import zipfile
@@ -16,6 +15,8 @@ from fmpy import read_model_description
 from wallmo.system import fmu_build
 from wallmo.system.fmu_build import reach
 from wallmo.system.ssp import COMPONENTS, scenario_values
+
+from .test_build import append, core_copy
 
 MODELS = tuple(fmu_build.SLAVES)
 CORE = f"resources/{fmu_build.CORE_DIR}/"
@@ -116,8 +117,7 @@ def test_the_slaves_and_helpers_declare_what_they_use():
 def test_a_module_an_fmu_does_not_bundle_is_no_input_of_it(tmp_path):
     """Changing a controller-only module changes the controller's inputs, not the plant's nor
     the joystick's; the scenarios are the plant's inputs only through its defaults."""
-    core = tmp_path / "core"
-    shutil.copytree(fmu_build.CORE_SRC, core, ignore=shutil.ignore_patterns("__pycache__"))
+    core = core_copy(tmp_path)
 
     def keys() -> dict[str, str]:
         return {model: fmu_build.fmu_inputs_hash(model, core) for model in MODELS}
@@ -141,18 +141,15 @@ def test_a_module_an_fmu_does_not_bundle_is_no_input_of_it(tmp_path):
 
 
 def test_a_controller_change_does_not_rebuild_the_plant(tmp_path):
-    core = tmp_path / "core"
-    shutil.copytree(fmu_build.CORE_SRC, core, ignore=shutil.ignore_patterns("__pycache__"))
+    core = core_copy(tmp_path)
     out = tmp_path / "out"
     plant = fmu_build.build_fmu("WallMoPlant", out, core_src=core)
     stamp = plant.stat().st_mtime_ns
-    with open(core / "controller.py", "a") as f:
-        f.write("\n# changed\n")
+    append(core / "controller.py", "\n# changed\n")
     rebuilt: list[str] = []
     assert fmu_build.build_fmu("WallMoPlant", out, core_src=core, rebuilt=rebuilt) == plant
     assert rebuilt == [] and plant.stat().st_mtime_ns == stamp
-    with open(core / "dynamics.py", "a") as f:     # a module the plant bundles: rebuilt
-        f.write("\n# changed\n")
+    append(core / "dynamics.py", "\n# changed\n")         # a module the plant bundles: rebuilt
     fmu_build.build_fmu("WallMoPlant", out, core_src=core, rebuilt=rebuilt)
     assert rebuilt == ["WallMoPlant.fmu"]
 
