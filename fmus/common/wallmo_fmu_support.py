@@ -16,9 +16,9 @@ Each slave imports it with one plain line,
   plain import is served from sys.modules, so that is harmless.
 
 Besides the helpers (Var, declare, load_core, load_defaults, default_experiment, range_error,
-first_error, range_checks, checked_error, failure, step_error, log_error, log_warning) this holds the FMI glue the slaves share: WallMoSlave
-(parameter check at exit_initialization_mode, input and step checks in
-do_step) and CoreStateSlave (FMU state get/set of a core object).
+first_error, range_checks, checked_error, failure, step_error, log_error, log_warning) this holds
+the FMI glue the slaves share: WallMoSlave (parameter check at exit_initialization_mode, input and
+step checks in do_step) and CoreStateSlave (FMU state get/set of a core object).
 """
 from __future__ import annotations
 
