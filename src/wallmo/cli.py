@@ -26,8 +26,7 @@ from typing import Any, Sequence
 
 from . import scenarios
 from .controller import STRATEGY_IDS
-from .params import PAYLOAD_RANGE
-from .plant import H_INT_MAX, H_INT_MIN
+from .params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
 from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
 from .system.text import table_cell
 
@@ -444,13 +443,17 @@ def cmd_accept(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    """The built files, and what was rebuilt (or that everything was up to date)."""
+    """The built files, the core modules each FMU bundles, and what was rebuilt (or that
+    everything was up to date)."""
+    from .system.fmu_build import bundle_summary
     from .system.project import ensure_built
 
     rebuilt: list[str] = []
     paths = ensure_built(force=args.force, rebuilt=rebuilt)
     for p in paths.values():
         print(p)
+    for line in bundle_summary():
+        print(line)
     print(f"rebuilt {', '.join(rebuilt)}" if rebuilt else f"up to date: nothing to rebuild in {paths['ssp'].parent}")
     return 0
 

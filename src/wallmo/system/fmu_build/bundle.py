@@ -2,11 +2,13 @@
 
 The FMUs' Python code may import only the standard library (and the slaves pythonfmu, which
 pythonfmu bundles itself): :func:`import_problems` finds every other import, and the build
-refuses to bundle such code.  The core modules the FMUs run (BUNDLED_CORE) are copied under
-a package file of their own (BUNDLE_INIT) into ``resources/_wallmo_core``; the shared
-helpers go beside the slave script under a private, content-derived name
-(:func:`support_module_name`), and the slave's one import of them is rewritten in the
-staged copy (:func:`stage_slave_source`).
+refuses to bundle such code.  Each FMU bundles the core modules its slave reaches (the
+slave's and the shared helpers' CORE_MODULES and what these import: :mod:`.reach`), and only
+those; :func:`core_files` reads them, :func:`bundle_summary` says which.  They are copied under a
+package file of their own (BUNDLE_INIT) into ``resources/_wallmo_core``, with the list of its
+files (MANIFEST); the shared helpers go beside the slave script under a private,
+content-derived name (:func:`support_module_name`), and the slave's one import of them is
+rewritten in the staged copy (:func:`stage_slave_source`).
 """
 from __future__ import annotations
 
@@ -17,7 +19,8 @@ import sys
 from pathlib import Path
 from typing import Iterable
 
-from .sources import CORE_SRC, SUPPORT, SUPPORT_MODULE
+from .reach import CORE_MODULES, imports_of, module_file, reached_core, resolve, root_problems
+from .sources import CORE_SRC, SLAVES, SUPPORT, SUPPORT_MODULE
 
 #: How the one line of a slave that imports SUPPORT starts (rewritten in the staged copy).
 SUPPORT_IMPORT = f"from {SUPPORT_MODULE} import "
@@ -26,12 +29,11 @@ _ANY_SUPPORT_IMPORT = re.compile(rf"^[ \t]*(?:from|import)[ \t]+{SUPPORT_MODULE}
 #: The folder of resources/ holding the bundled core; the shared helpers find it by their
 #: own CORE_DIR, which support_problems holds equal to this.
 CORE_DIR = "_wallmo_core"
-#: The core modules (src/wallmo/<name>.py) the FMUs run, and all that is bundled of the core:
-#: the plant and its drives, the controller with its path speed and joint-limit guard, the
-#: joystick, the scenarios (the FMUs' defaults) and what these import.  The host-side
-#: modules (simulation, analysis, arrays, study, cli, system/) use numpy, fmpy and more.
-BUNDLED_CORE = ("params", "signals", "state", "kinematics", "dynamics", "drives", "plant", "primitives",
-                "pathspeed", "limits", "payload", "strategies", "prediction", "controller", "joystick", "operator", "scenarios")
+#: The list of the bundled core's files in the bundle folder, one relative path a line.
+MANIFEST = "MODULES"
+#: The FMU's defaults in its resources (:mod:`.defaults`); the shared helpers read it by
+#: their own DEFAULTS_FILE, which support_problems holds equal to this.
+DEFAULTS_FILE = "wallmo_defaults.json"
 #: The bundle's package file: the package's own __init__.py exports the host-side
 #: simulation (numpy), which no FMU runs.
 BUNDLE_INIT = (b'"""The WallMo core modules an FMU runs, bundled by build_fmus.py '
@@ -43,7 +45,7 @@ SLAVE_IMPORTS = frozenset({"pythonfmu", SUPPORT_MODULE})
 
 def import_problems(source: bytes, where: str, bundled: Iterable[str] | None = None,
                     allowed: Iterable[str] = (), dynamic: bool = False,
-                    package: tuple[str, ...] = ()) -> list[str]:
+                    package: tuple[str, ...] = (), unbundled: str = "") -> list[str]:
     """Why the Python ``source`` (from file ``where``) cannot run in an FMU: one
     "file:line: ..." message per import it makes, anywhere in the file (inside functions
     too), of a module outside the standard library (sys.stdlib_module_names) and the
@@ -53,61 +55,35 @@ def import_problems(source: bytes, where: str, bundled: Iterable[str] | None = N
     import may name (None: no relative import allowed); ``package``: the subpackage of
     the bundle the file is in (() for a top-level module).  ``dynamic``: allow
     ``importlib.import_module`` / ``__import__`` with a computed name; else only a
-    literal name, which is checked like an import.
+    literal name, which is checked like an import.  ``unbundled``: what to add to the message
+    about a relative import of a module that is not bundled.
     """
     stdlib = sys.stdlib_module_names | set(allowed)
     siblings = None if bundled is None else set(bundled)
     problems = []
     try:
-        tree = ast.parse(source, filename=where)
+        found = imports_of(source, where)
     except SyntaxError as e:
         return [f"{where}:{e.lineno}: cannot be parsed: {e.msg}"]
-
-    def absolute(name: str, line: int) -> None:
-        top = name.split(".")[0]
-        if top not in stdlib:
-            hint = (" (a core module imports its siblings relatively: the bundle is not named wallmo)"
-                    if top == CORE_SRC.name else "")
-            problems.append(f"{where}:{line}: imports {name!r}, which is not in the standard library: "
-                            f"an FMU's Python code may import only the standard library"
-                            f"{' and ' + ', '.join(sorted(allowed)) if allowed else ''}{hint}")
-
-    def relative(level: int, names: list[str], line: int, text: str) -> None:
-        if siblings is None or level - 1 > len(package):
-            problems.append(f"{where}:{line}: {text!r} reaches outside the bundled modules")
-            return
-        base = package[:len(package) - (level - 1)]
-        for name in (".".join(base + (n,)) for n in names):
-            if name not in siblings:
-                problems.append(f"{where}:{line}: imports the core module {name!r}, which is not bundled "
-                                f"(wallmo.system.fmu_build.BUNDLED_CORE lists what the FMUs run)")
-
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                absolute(alias.name, node.lineno)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level == 0:
-                absolute(node.module, node.lineno)
-            else:
-                names = [node.module] if node.module else [a.name for a in node.names]
-                text = f"from {'.' * node.level}{node.module or ''} import {', '.join(a.name for a in node.names)}"
-                relative(node.level, names, node.lineno, text)
-        elif isinstance(node, ast.Call):
-            f = node.func
-            name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else None
-            if name not in ("__import__", "import_module"):
-                continue
-            arg = node.args[0] if node.args else None
-            if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
-                if arg.value.startswith("."):
-                    level = len(arg.value) - len(arg.value.lstrip("."))
-                    relative(level, [arg.value[level:]], node.lineno, f"{name}({arg.value!r})")
-                else:
-                    absolute(arg.value, node.lineno)
-            elif not dynamic:
-                problems.append(f"{where}:{node.lineno}: imports a module by a computed name, "
+    for imp in found:
+        if imp.level is None:
+            if not dynamic:
+                problems.append(f"{where}:{imp.line}: imports a module by a computed name, "
                                 f"which the build cannot check")
+        elif imp.level == 0:
+            top = imp.module.split(".")[0]
+            if top not in stdlib:
+                hint = (" (a core module imports its siblings relatively: the bundle is not named wallmo)"
+                        if top == CORE_SRC.name else "")
+                problems.append(f"{where}:{imp.line}: imports {imp.module!r}, which is not in the standard "
+                                f"library: an FMU's Python code may import only the standard library"
+                                f"{' and ' + ', '.join(sorted(allowed)) if allowed else ''}{hint}")
+        else:
+            names = None if siblings is None else resolve(imp.level, imp.relative_names(), package)
+            if names is None:
+                problems.append(f"{where}:{imp.line}: {imp.text!r} reaches outside the bundled modules")
+            problems += [f"{where}:{imp.line}: imports the core module {name!r}, which is not bundled{unbundled}"
+                         for name in names or () if name not in siblings]
     return problems
 
 
@@ -124,39 +100,81 @@ def refuse(problems: list[str]) -> None:
 
 def support_problems(source: bytes, where: str = "shared helpers") -> list[str]:
     """Why the shared helpers ``source`` would not find what the build bundles: their
-    top-level ``CORE_DIR = "..."`` must be CORE_DIR."""
-    values = [node.value.value for node in ast.parse(source, filename=where).body
-              if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
-              and any(isinstance(t, ast.Name) and t.id == "CORE_DIR" for t in node.targets)]
-    if values != [CORE_DIR]:
-        return [f"{where}: CORE_DIR is {values or 'missing'}, but the build bundles the core in {CORE_DIR!r}"]
-    return []
+    top-level ``CORE_DIR = "..."`` must be CORE_DIR, and ``DEFAULTS_FILE`` DEFAULTS_FILE."""
+    tree = ast.parse(source, filename=where)
+    problems = []
+    for name, expected in (("CORE_DIR", CORE_DIR), ("DEFAULTS_FILE", DEFAULTS_FILE)):
+        values = [node.value.value for node in tree.body
+                  if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+                  and any(isinstance(t, ast.Name) and t.id == name for t in node.targets)]
+        if values != [expected]:
+            problems.append(f"{where}: {name} is {values or 'missing'}, but the build writes {expected!r}")
+    return problems
 
 
-def core_files(core_src: Path = CORE_SRC) -> list[tuple[str, bytes]]:
-    """(relative path, bytes) of the bundled core, sorted: BUNDLED_CORE from ``core_src``
-    under the package file BUNDLE_INIT.
+def fmu_code(model: str | None = None) -> list[tuple[str, bytes]]:
+    """(file, source) of the code that reaches the core in ``model``'s FMU: its slave script and
+    the shared helpers (model None: every slave, for what any FMU bundles)."""
+    slaves = SLAVES.values() if model is None else [SLAVES[model]]
+    return [(str(path), path.read_bytes()) for path in (*slaves, SUPPORT)]
 
-    Raises ValueError if a module is missing, or if a bundled module imports anything but
-    the standard library and the other bundled modules.
-    """
-    out = [("__init__.py", BUNDLE_INIT)]
-    for name in BUNDLED_CORE:
-        path = core_src / f"{name}.py"
-        if (core_src / name / "__init__.py").is_file():          # a subpackage: all of its modules
-            out += [(f.relative_to(core_src).as_posix(), f.read_bytes())
-                    for f in sorted((core_src / name).glob("*.py"))]
-        elif path.is_file():
-            out.append((f"{name}.py", path.read_bytes()))
-        else:
-            raise ValueError(f"{core_src}: has no {name}.py (listed in wallmo.system.fmu_build.BUNDLED_CORE)")
-    modules = {module_name(rel) for rel, _ in out}
-    problems = [msg for rel, data in out
-                for msg in import_problems(data, str(core_src / rel) if rel != "__init__.py" else
-                                           "wallmo.system.fmu_build.BUNDLE_INIT", bundled=modules,
-                                           package=tuple(rel.split("/")[:-1]))]
+
+def bundle_why(code: Iterable[tuple[str, bytes]], core_src: Path = CORE_SRC) -> dict[str, str]:
+    """The core modules the ``code`` (fmu_code) reaches: dotted name -> why it is bundled.
+
+    Raises ValueError if the code uses the core otherwise than its CORE_MODULES declare
+    (root_problems)."""
+    roots: dict[str, str] = {}
+    problems: list[str] = []
+    for where, data in code:
+        names, found = root_problems(data, where, core_src)
+        problems += found
+        for name in names:
+            roots.setdefault(name, f"{Path(where).name} declares it in {CORE_MODULES}")
     refuse(problems)
+    return reached_core(roots, core_src)
+
+
+def core_files(model: str | None = None, core_src: Path = CORE_SRC) -> list[tuple[str, bytes]]:
+    """(relative path, bytes) of ``model``'s bundled core, sorted: the core modules that its
+    slave and the shared helpers (:func:`fmu_code`) reach in ``core_src``, under the package
+    file BUNDLE_INIT (model None: what any FMU bundles).
+
+    Raises ValueError if the code uses the core otherwise than it declares, or if a bundled
+    module imports anything but the standard library and the other bundled modules (the
+    message says why that module is bundled).
+    """
+    why = bundle_why(fmu_code(model), core_src)
+    out = [("__init__.py", BUNDLE_INIT)]
+    out += [(rel, (core_src / rel).read_bytes()) for rel in (module_file(name, core_src) for name in why)]
+    modules = {module_name(rel) for rel, _ in out}
+    problems, reasons = [], []
+    for rel, data in out:
+        where = str(core_src / rel) if rel != "__init__.py" else "wallmo.system.fmu_build.BUNDLE_INIT"
+        # the bundle holds every module of the core its relative imports name: the rest is missing
+        found = import_problems(data, where, bundled=modules, package=tuple(rel.split("/")[:-1]),
+                                unbundled=f": {core_src} has no such module")
+        problems += found
+        if found and rel != "__init__.py":
+            reasons.append(f"({rel} is bundled because {why[module_name(rel)]})")
+    refuse(problems + reasons)
     return sorted(out)
+
+
+def manifest(files: Iterable[tuple[str, bytes]]) -> bytes:
+    """MANIFEST's content: the relative paths of the bundled core's ``files``, one a line."""
+    return "".join(f"{rel}\n" for rel, _ in sorted(files)).encode()
+
+
+def bundled_modules(model: str | None = None, core_src: Path = CORE_SRC) -> tuple[str, ...]:
+    """The dotted names of the core modules ``model``'s FMU bundles, sorted."""
+    return tuple(sorted(filter(None, (module_name(rel) for rel, _ in core_files(model, core_src)))))
+
+
+def bundle_summary(core_src: Path = CORE_SRC) -> list[str]:
+    """One line per FMU: the core modules it bundles (what the build says)."""
+    return [f"{model}.fmu bundles the core modules {', '.join(bundled_modules(model, core_src))}"
+            for model in SLAVES]
 
 
 def module_name(rel: str) -> str:
@@ -174,9 +192,9 @@ def digest(chunks: Iterable[bytes]) -> str:
     return h.hexdigest()
 
 
-def core_bundle_id(core_src: Path = CORE_SRC) -> str:
-    """Short hash of the bundled core's files (part of its private module name)."""
-    return digest(x for rel, data in core_files(core_src) for x in (rel.encode(), data))[:16]
+def core_bundle_id(model: str | None = None, core_src: Path = CORE_SRC) -> str:
+    """Short hash of ``model``'s bundled core files (part of its private module name)."""
+    return digest(x for rel, data in core_files(model, core_src) for x in (rel.encode(), data))[:16]
 
 
 def support_module_name(data: bytes | None = None) -> str:
