@@ -104,8 +104,9 @@ def members(archive: bytes) -> dict[str, bytes]:
 
 
 def built_paths(build: subprocess.CompletedProcess) -> dict[str, Path]:
-    """File name -> path of what ``wallmo build`` printed (its last line says what it rebuilt)."""
-    return {Path(p).name: Path(p) for p in build.stdout.splitlines()[:-1]}
+    """File name -> path of each file ``wallmo build`` printed (it also prints what each FMU
+    bundles, and its last line says what it rebuilt)."""
+    return {Path(p).name: Path(p) for p in build.stdout.splitlines()[:-1] if Path(p).is_absolute()}
 
 
 def test_a_wheel_installed_outside_the_checkout_builds_runs_and_checks(tmp_path):
