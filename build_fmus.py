@@ -21,7 +21,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE / "src"))
 
 from wallmo.system.fmu_build import ROOT, SLAVES, build_all, bundle_summary  # noqa: E402
-from wallmo.system.ssp import embed_profile  # noqa: E402
+from wallmo.system.ssp.format import embed_profile  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
         for line in bundle_summary():
             print(line)
         if args.reference:
-            from wallmo.system.reference import write_all
+            from wallmo.system.export.reference import write_all
             for p in write_all({m: paths[m] for m in SLAVES}, ROOT):
                 print(p)
         if args.embed_profile:

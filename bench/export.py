@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from wallmo.system import export as export_mod
+from wallmo.system.export import folder as export_mod
 from wallmo.system.fmu_build import ROOT, STATE_FILE
 
 #: The budget of one export with warm compiler caches [s].

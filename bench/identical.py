@@ -6,7 +6,7 @@
     python -m bench.identical compare DIR_A DIR_B            # every column of every case, exactly
     python -m bench.identical --base PATH [--keep DIR]       # record PATH and this checkout, compare
 
-The cases: every study case (:func:`wallmo.study_cases.cases`, its Lift-up length from the
+The cases: every study case (:func:`wallmo.system.studies.cases.cases`, its Lift-up length from the
 time-optimal bound as the study takes it) and every step-study case, each with every strategy,
 run by the core's numpy simulation; every scenario with every strategy on the SSP under fmpy;
 and sweep-like SSP runs (a payload, a step or h_int given, so the joystick's profile question
@@ -43,12 +43,12 @@ SWEEP_RUNS = (
 def record(out: Path, quick: bool = False) -> int:
     """Write every case's result of the imported wallmo to ``out``; return the number of files."""
     import wallmo
-    from wallmo.scenarios import BUILDERS
+    from wallmo.operation.scenarios import BUILDERS
     from wallmo.simulation import simulate, simulate_scenario
-    from wallmo.study_cases import STEP_CASES, STEPS, cases
-    from wallmo.system.project import ensure_built
-    from wallmo.system.run import run_fmpy
-    from wallmo.system.study import STRATEGY_NAMES, time_optimal_bounds
+    from wallmo.system.studies.cases import STEP_CASES, STEPS, cases
+    from wallmo.system.fmu_build.project import ensure_built
+    from wallmo.system.masters.run import run_fmpy
+    from wallmo.system.studies.study import STRATEGY_NAMES, time_optimal_bounds
 
     print(f"recording wallmo from {Path(wallmo.__file__).parent} into {out}", flush=True)
     (out / "core").mkdir(parents=True, exist_ok=True)
@@ -84,7 +84,7 @@ def record(out: Path, quick: bool = False) -> int:
         print(f"  ssp {name}", flush=True)
         n += 1
     if worker:
-        from wallmo.system.run import clear_worker_cache
+        from wallmo.system.masters.run import clear_worker_cache
 
         clear_worker_cache()            # the process ends with os._exit (see main)
     print(f"{n} results written", flush=True)

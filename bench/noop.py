@@ -23,7 +23,7 @@ import zipfile
 from pathlib import Path
 
 from wallmo.system import fmu_build
-from wallmo.system.ssp import COMPONENTS, read_zip, write_zip
+from wallmo.system.ssp.format import COMPONENTS, read_zip, write_zip
 
 ROOT = fmu_build.ROOT
 NOOP_SSP = "WallMoNoop.ssp"
@@ -79,7 +79,7 @@ def build_noop_fmu(model: str, real_fmu: bytes, dest: Path) -> Path:
     The twin carries the real FMU's modelDescription.xml (units, ranges, initial
     unknowns and all), with only its own model identifier, name and GUID; its
     value references must equal the real ones (else RuntimeError).  If the real
-    FMU's binary is the FMI status front end (wallmo.system.fmi_status), the
+    FMU's binary is the FMI status front end (wallmo.system.fmu_build.fmi_status), the
     twin gets it too.
     """
     from lxml import etree
@@ -107,7 +107,7 @@ def build_noop_fmu(model: str, real_fmu: bytes, dest: Path) -> Path:
     ident = own.find("CoSimulation").get("modelIdentifier")
     if any(name.endswith("_pythonfmu.so") for name in real):
         # the real FMU's binary is the FMI status front end before pythonfmu's: so is the twin's
-        from wallmo.system import fmi_status
+        from wallmo.system.fmu_build import fmi_status
 
         entries = fmi_status.wrap_binaries(entries, ident,
                                            fmi_status.compile_library(fmu_build.FMI_STATUS_SRC, real_md))

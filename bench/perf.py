@@ -52,13 +52,13 @@ import numpy as np
 from wallmo.system import fmu_build
 import wallmo
 from bench.noop import build_noop_ssp
-from wallmo import scenarios
+from wallmo.operation import scenarios
 from wallmo.analysis import summary
-from wallmo.controller import STRATEGY_IDS
-from wallmo.plant import Plant
-from wallmo.system.resolved_scenario import resolve
-from wallmo.system.run import run_fmpy
-from wallmo.system.ssp import NS, SSD_NAME, check_ssp, fmpy_parameter_set, read_zip, write_zip
+from wallmo.control.controller import STRATEGY_IDS
+from wallmo.robot.plant import Plant
+from wallmo.system.masters.resolved_scenario import resolve
+from wallmo.system.masters.run import run_fmpy
+from wallmo.system.ssp.format import NS, SSD_NAME, check_ssp, fmpy_parameter_set, read_zip, write_zip
 
 ROOT = fmu_build.ROOT
 RESULTS = ROOT / "bench" / "results"
@@ -231,7 +231,7 @@ def core_step_costs(raw: np.ndarray, sc: scenarios.Scenario, repeats: int) -> di
     """CPU us per step of each core object (Plant, Controller, the stick) replayed outside FMI on
     the inputs run (a) gave its FMU (fmpy's row k holds the connectors after step k, so the inputs
     of step k + 1; step 1's are 0.0), and whether the replay gives (a)'s outputs bit for bit."""
-    from wallmo.controller import Controller, Inputs
+    from wallmo.control.controller import Controller, Inputs
 
     n, h = len(raw), sc.step
     t, times_of_steps = 0.0, []
@@ -564,7 +564,7 @@ SWEEP_CONFIGS = (("legacy", 2), ("worker", 2), ("worker", 1))
 def case_overhead(ssp: Path, cases, setup: str, repeats: int = 3) -> dict[str, float]:
     """Median wall and CPU time [s] of ``cases`` run in this process for one step each, as a
     sweep's worker runs them (after a warm-up): everything a case costs but its other steps."""
-    from wallmo.system.run import run_fmpy
+    from wallmo.system.masters.run import run_fmpy
 
     walls, cpus = [], []
     for k in range(repeats + 1):
@@ -581,8 +581,8 @@ def case_overhead(ssp: Path, cases, setup: str, repeats: int = 3) -> dict[str, f
 def section_sweep(ssp: Path, n_cases: int, rounds: int, out_dir: Path) -> dict[str, Any]:
     """``n_cases`` seeded cases: the old per-case set-up against the new on 2 workers, and the new
     on 1 worker (the speed-up), ``rounds`` times, alternating; the per-case overhead."""
-    from wallmo.system import sweep
-    from wallmo.system.run import clear_worker_cache
+    from wallmo.system.studies import sweep
+    from wallmo.system.masters.run import clear_worker_cache
 
     cases = sweep.sample(n_cases, ["lift", "slide", "move"], list(STRATEGY_IDS), [1e-3, 0.5e-3], seed=0)
     overhead = {setup: case_overhead(ssp, cases[:6], setup) for setup in ("legacy", "worker")}

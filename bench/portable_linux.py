@@ -30,7 +30,8 @@ import zipfile
 from pathlib import Path
 
 from tests.native import host
-from wallmo.system import fmi_status, fmu_build
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system import fmu_build
 
 RESULTS = Path(__file__).with_name("results") / "portable_linux.txt"
 MODEL = "WallMoPlant"

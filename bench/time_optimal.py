@@ -1,4 +1,4 @@
-"""Benchmark table of the time-optimal Lift bound (wallmo.system.time_optimal): toppra against
+"""Benchmark table of the time-optimal Lift bound (wallmo.system.studies.time_optimal): toppra against
 numerical integration, grid convergence and conditions.  Needs toppra (the test extra).
 
     python bench/time_optimal.py
@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from wallmo.system.time_optimal import (FRICTION_MODES, guard_segment_end, lift_time_optimal,
-                                        limiting_joints, max_velocity_curve, safe_lift_time_optimal)
+from wallmo.system.studies.time_optimal import FRICTION_MODES, guard_segment_end, lift_time_optimal, limiting_joints, max_velocity_curve, safe_lift_time_optimal
 
 
 def main() -> None:

@@ -22,7 +22,8 @@ import zipfile
 from pathlib import Path
 
 from tests.native import host, wine as winelib
-from wallmo.system import fmi_status, fmu_build
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system import fmu_build
 from wallmo.system.fmu_build.runtime_windows import RUNTIME_DIR
 
 _TIMES = re.compile(r"^times (\S+) load ([\d.]+) instantiate ([\d.]+) cpu ([\d.]+)$", re.M)

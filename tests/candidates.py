@@ -18,9 +18,9 @@ from typing import Callable, NamedTuple, Optional
 
 from fmpy import read_model_description
 
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 from wallmo.system.fmu_build import FMI_STATUS_SRC, postprocess_model_description
-from wallmo.system.ssp import read_zip, write_zip
+from wallmo.system.ssp.format import read_zip, write_zip
 
 
 class TableVar(NamedTuple):
@@ -115,9 +115,9 @@ def _num(v):
 PLAIN_CONTROLLER = '''
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
 
-from wallmo.kinematics import forward, solve_jacobian
-from wallmo.params import DEFAULT
-from wallmo.primitives import BY_MODE
+from wallmo.robot.kinematics import forward, solve_jacobian
+from wallmo.robot.params import DEFAULT
+from wallmo.control.primitives import BY_MODE
 
 IN, OUT, PAR = Fmi2Causality.input, Fmi2Causality.output, Fmi2Causality.parameter
 

@@ -1,10 +1,10 @@
 """Random operator sessions for the property tests and the long run (test helper, not product).
 
 :func:`random_profile` draws a joystick profile that honours every rule of
-:mod:`wallmo.joystick` by construction: strokes of the stick (ramps no faster
+:mod:`wallmo.operation.joystick` by construction: strokes of the stick (ramps no faster
 than ALPHA_RATE_MAX, reversals, holds, full deflections), knob changes, pauses,
 and mode changes only while the stick rests.  :func:`random_start` draws a start
-pose in the guard's safe workspace (:func:`wallmo.limits.inside`): at least
+pose in the guard's safe workspace (:func:`wallmo.control.limits.inside`): at least
 MARGIN from every joint limit and holdable with headroom at any payload.
 Both take a ``random.Random`` (hypothesis: ``st.randoms()``).
 """
@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import random
 
-from wallmo.joystick import ALPHA_RATE_MAX, Profile
-from wallmo.limits import inside
-from wallmo.params import DEFAULT
-from wallmo.scenarios import Scenario
+from wallmo.operation.joystick import ALPHA_RATE_MAX, Profile
+from wallmo.control.limits import inside
+from wallmo.robot.params import DEFAULT
+from wallmo.operation.scenarios import Scenario
 
 #: The paper's fast path speeds (Move m/s, Slide rad/s, Lift m/s): scenarios move, slide, lift.
 FAST_S_MAX = (1.5, 3.0, 3.0)
@@ -160,7 +160,7 @@ def run_fmus(built, unzipped, sc: Scenario, strategy: str, tmp):
     wallmo.simulation.DTYPE."""
     import numpy as np
 
-    from wallmo.controller import STRATEGY_IDS
+    from wallmo.control.controller import STRATEGY_IDS
     from wallmo.simulation import DTYPE
 
     csv = tmp / "profile.csv"

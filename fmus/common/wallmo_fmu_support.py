@@ -43,7 +43,7 @@ CORE_DIR = "_wallmo_core"
 #: start value}, "experiment": {"start_time", "stop_time", "step_size"} [s]}.
 DEFAULTS_FILE = "wallmo_defaults.json"
 #: The core modules these helpers use, as ``core.<name>`` (the build bundles them in every FMU).
-CORE_MODULES = ("params",)
+CORE_MODULES = ("robot.params",)
 
 
 class Var(NamedTuple):
@@ -62,7 +62,7 @@ def per_joint(core, name: str, type: str, causality: str, description: str,
               units: Optional[tuple] = None, bounds: Optional[tuple] = None) -> list[Var]:
     """Three Vars, one per joint: ``{i}`` in ``name`` is the joint number (1-3), ``{joint}`` in
     ``description`` e.g. "q2 (prismatic)"; ``units`` and ``bounds`` = (mins, maxs) are per joint."""
-    p = core.params
+    p = core.robot.params
     return [Var(name.format(i=i + 1), type, causality,
                 description.format(joint=f"{p.JOINT_NAMES[i]} ({p.JOINT_KINDS[i]})"),
                 None if units is None else units[i],

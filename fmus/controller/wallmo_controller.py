@@ -1,4 +1,4 @@
-"""WallMoController: FMI 2.0 co-simulation slave over ``wallmo.controller.Controller``.
+"""WallMoController: FMI 2.0 co-simulation slave over ``wallmo.control.controller.Controller``.
 
 Turns the operator's joystick (mode, alpha, knob) and the measured joint state
 into joint-speed references qd_ref1..3 (path generator + operational-space
@@ -14,14 +14,14 @@ from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, log_warning, p
 FMU_TAG = "controller"
 #: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
 #: import, nothing else (no joystick, operator or scenarios), and refuses a use not listed here.
-CORE_MODULES = ("controller", "drives", "params", "prediction", "primitives", "signals", "strategies")
+CORE_MODULES = ("control.controller", "control.prediction", "control.primitives", "control.strategies", "robot.drives", "robot.params", "signals")
 
 
 def variables(core) -> tuple[Var, ...]:
     """WallMoController's interface; ranges come from the core."""
-    strategies = core.strategies.STRATEGIES
-    modes = core.primitives.Mode
-    p = core.params
+    strategies = core.control.strategies.STRATEGIES
+    modes = core.control.primitives.Mode
+    p = core.robot.params
     units = core.signals.UNITS
     names = ", ".join(f"{k} {cls.name}" for k, cls in sorted(strategies.items()))
     mode_names = ", ".join(f"{int(m)} {m.label}" for m in modes)
@@ -36,8 +36,8 @@ def variables(core) -> tuple[Var, ...]:
         Var("Kp_theta", "Real", "parameter", "Operational-space P gain on theta", "1/s", 0.0),
         Var("delay_steps", "Integer", "parameter",
             "Exchange delay compensated, in communication steps from a measurement to the start of "
-            f"the hold of the reference computed from it: {core.prediction.JACOBI_DELAY} under "
-            "Jacobi coupling (fmpy, libcosim), 0 under Gauss-Seidel", None, 0, core.prediction.MAX_DELAY),
+            f"the hold of the reference computed from it: {core.control.prediction.JACOBI_DELAY} under "
+            "Jacobi coupling (fmpy, libcosim), 0 under Gauss-Seidel", None, 0, core.control.prediction.MAX_DELAY),
         Var("mode", "Integer", "input", f"Joystick mode: {mode_names}", None, int(min(modes)), int(max(modes))),
         Var("alpha", "Real", "input", "Joystick deflection (sign = direction along the path)", units["alpha"],
             -1.0, 1.0),
@@ -59,10 +59,10 @@ def variables(core) -> tuple[Var, ...]:
         Var("lead", "Integer", "output", "Who limits the path speed: 0 joystick, 1-3 the joint that leads"),
         # last, so that the value references of the variables before it stay as they were
         Var("setpoint_mode", "Integer", "parameter", "Setpoint mode of the drives commanded (the plant's "
-            "setpoint_mode): " + ", ".join(f"{i} {cls.name}" for i, cls in sorted(core.drives.SETPOINT_MODES.items()))
+            "setpoint_mode): " + ", ".join(f"{i} {cls.name}" for i, cls in sorted(core.robot.drives.SETPOINT_MODES.items()))
             + "; for interpolating drives each reference is sent half a step ahead (extrapolated from the "
             "last two), where the drive's ramp has its mean", None,
-            min(core.drives.SETPOINT_MODES), max(core.drives.SETPOINT_MODES)),
+            min(core.robot.drives.SETPOINT_MODES), max(core.robot.drives.SETPOINT_MODES)),
     ]
     return tuple(out)
 
@@ -76,10 +76,10 @@ class WallMoController(CoreStateSlave):
     def __init__(self, **kwargs):
         # sets the parameters s_max_move, s_max_slide, s_max_lift, setpoint_mode: the default scenario's
         super().__init__(FMU_TAG, variables, **kwargs)
-        self._inputs = self._core.controller.Inputs   # (mode, alpha, knob, q, qd, tau, sat)
+        self._inputs = self._core.control.controller.Inputs   # (mode, alpha, knob, q, qd, tau, sat)
         self.strategy = 0
-        self.Kp_x, self.Kp_y, self.Kp_theta = (float(v) for v in self._core.params.DEFAULT.kp_os)
-        self.delay_steps = self._core.prediction.JACOBI_DELAY
+        self.Kp_x, self.Kp_y, self.Kp_theta = (float(v) for v in self._core.robot.params.DEFAULT.kp_os)
+        self.delay_steps = self._core.control.prediction.JACOBI_DELAY
         self.mode = 0
         self.alpha = self.knob = 0.0
         self.q1 = self.q2 = self.q3 = 0.0
@@ -90,7 +90,7 @@ class WallMoController(CoreStateSlave):
 
     def _make(self):
         """A core Controller from the current parameter values (raises ValueError on bad ones)."""
-        return self._core.controller.Controller(
+        return self._core.control.controller.Controller(
             strategy=int(self.strategy),
             s_max=(self.s_max_move, self.s_max_slide, self.s_max_lift),
             kp=(self.Kp_x, self.Kp_y, self.Kp_theta), delay=int(self.delay_steps),

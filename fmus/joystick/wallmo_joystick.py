@@ -5,7 +5,7 @@ core's scenarios or a CSV file): at the end of ``do_step(t, h)`` the outputs
 are the profile sampled at t + h (alpha and knob interpolated linearly, mode
 piecewise constant); after initialisation they are the profile at the start
 time.  Or (scenario ``operator``) an operator in the loop works it
-(``wallmo.operator``): watching the panel pose on the inputs x, y, theta
+(``wallmo.operation.operator``): watching the panel pose on the inputs x, y, theta
 (those of the first step, which a master may send before its first exchange,
 are not used) with the reaction delay ``reaction_delay``, they push the stick
 for Move, Slide and Lift until the panel is at ``rail_x``, vertical and at
@@ -20,7 +20,7 @@ from wallmo_fmu_support import end_of_slave_file, Var, WallMoSlave  # bundled un
 FMU_TAG = "joystick"
 #: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
 #: import, nothing else (neither the plant nor the controller), and refuses a use not listed here.
-CORE_MODULES = ("joystick", "operator", "primitives", "scenarios", "signals")
+CORE_MODULES = ("control.primitives", "operation.joystick", "operation.operator", "operation.scenarios", "signals")
 #: CSV in the FMU's resources used when scenario = 0 and profile_file is empty
 #: (written by build_fmus.embed_profile into a per-run copy of the FMU).
 DEFAULT_PROFILE = "default_profile.csv"
@@ -28,9 +28,9 @@ DEFAULT_PROFILE = "default_profile.csv"
 
 def variables(core) -> tuple[Var, ...]:
     """WallMoJoystick's interface; scenario ids come from the core."""
-    ids = core.scenarios.SCENARIO_IDS
+    ids = core.operation.scenarios.SCENARIO_IDS
     names = ", ".join(f"{k} {v}" for k, v in sorted(ids.items()))
-    modes = ", ".join(f"{int(m)} {m.label}" for m in core.primitives.Mode)
+    modes = ", ".join(f"{int(m)} {m.label}" for m in core.control.primitives.Mode)
     units = core.signals.UNITS
     return (
         Var("scenario", "Integer", "parameter", f"Profile to play: {names}, 0 the CSV in profile_file "
@@ -42,7 +42,7 @@ def variables(core) -> tuple[Var, ...]:
         Var("seat_y", "Real", "parameter", "Operator's target: y of the panel top seated in the bottom "
             "rail (Lift)", "m"),
         Var("reaction_delay", "Real", "parameter", "Operator's reaction delay: they act on the pose they "
-            "saw this long ago", "s", 0.0, core.operator.REACTION_DELAY_MAX),
+            "saw this long ago", "s", 0.0, core.operation.operator.REACTION_DELAY_MAX),
         Var("s_max_move", "Real", "parameter", "Path speed at full stick in Move that the operator "
             "expects (the controller's s_max_move)", "m/s", 0.0),
         Var("s_max_slide", "Real", "parameter", "Path speed at full stick in Slide that the operator "
@@ -54,7 +54,7 @@ def variables(core) -> tuple[Var, ...]:
         Var("theta", "Real", "input", "Panel angle the operator sees, 0 vertical (the plant's theta; used "
             "by the operator)", "rad"),
         Var("mode", "Integer", "output", f"Joystick mode: {modes}", None,
-            int(min(core.primitives.Mode)), int(max(core.primitives.Mode))),
+            int(min(core.control.primitives.Mode)), int(max(core.control.primitives.Mode))),
         Var("alpha", "Real", "output", "Joystick deflection in [-1, 1]", units["alpha"], -1.0, 1.0),
         Var("knob", "Real", "output", "Speed knob in [0, 1]", units["knob"], 0.0, 1.0),
     )
@@ -68,7 +68,7 @@ def initial_dependencies(core) -> dict[str, tuple[str, ...]]:
 
 def _operator_defaults(core) -> dict:
     """The joystick's operator parameters: the operator scenario's values."""
-    sc = core.scenarios.get("operator")
+    sc = core.operation.scenarios.get("operator")
     return {"rail_x": sc.operator.rail_x, "seat_y": sc.operator.seat_y,
             "reaction_delay": sc.operator.delay, "s_max_move": sc.s_max[0],
             "s_max_slide": sc.s_max[1], "s_max_lift": sc.s_max[2]}
@@ -96,13 +96,13 @@ class WallMoJoystick(WallMoSlave):
         """The profile selected by the parameters (raises ValueError naming the problem)."""
         n = int(self.scenario)
         if n != 0:
-            ids = self._core.scenarios.SCENARIO_IDS
+            ids = self._core.operation.scenarios.SCENARIO_IDS
             if n not in ids:
                 raise ValueError(f"scenario = {n} is not one of {sorted(ids)} or 0")
-            sc = self._core.scenarios.get(ids[n])
+            sc = self._core.operation.scenarios.get(ids[n])
             if sc.operator is None:
                 return sc.profile
-            return self._core.operator.Operator(
+            return self._core.operation.operator.Operator(
                 self.rail_x, self.seat_y, (self.s_max_move, self.s_max_slide, self.s_max_lift),
                 self.reaction_delay)
         path = str(self.profile_file).strip()
@@ -110,7 +110,7 @@ class WallMoJoystick(WallMoSlave):
             if not self._embedded.is_file():
                 raise ValueError("scenario = 0 needs profile_file (this FMU has no embedded profile)")
             path = str(self._embedded)
-        return self._core.joystick.Profile.from_csv(path)
+        return self._core.operation.joystick.Profile.from_csv(path)
 
     def _publish(self, stick, shown=None) -> None:
         """Show the stick ``shown`` (mode, alpha, knob); by default the stick at the start time."""

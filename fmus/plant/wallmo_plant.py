@@ -1,4 +1,4 @@
-"""WallMoPlant: FMI 2.0 co-simulation slave over ``wallmo.plant.Plant``.
+"""WallMoPlant: FMI 2.0 co-simulation slave over ``wallmo.robot.plant.Plant``.
 
 Joint order (q1 revolute [rad], q2 prismatic [m], q3 revolute [rad]).  The
 plant integrates the arm with its velocity-PID drives, holding the joint-speed
@@ -13,12 +13,12 @@ from wallmo_fmu_support import CoreStateSlave, end_of_slave_file, per_joint, Var
 FMU_TAG = "plant"
 #: The core modules this slave uses, as ``core.<name>``: the build bundles them and what they
 #: import, nothing else (the arm's side only), and refuses a use of the core not listed here.
-CORE_MODULES = ("drives", "dynamics", "params", "plant")
+CORE_MODULES = ("robot.drives", "robot.dynamics", "robot.params", "robot.plant")
 
 
 def variables(core) -> tuple[Var, ...]:
     """WallMoPlant's interface; ranges and units come from the core's parameters."""
-    p = core.params
+    p = core.robot.params
     out = per_joint(core, "q{i}_0", "Real", "parameter", "Start position of joint {joint}",
                     p.JOINT_UNITS, (p.DEFAULT.q_min, p.DEFAULT.q_max))
     out += [
@@ -26,7 +26,7 @@ def variables(core) -> tuple[Var, ...]:
             p.PAYLOAD_RANGE[0], p.PAYLOAD_RANGE[1]),
         Var("h_int", "Real", "parameter", "Largest internal RK4 step (> 0): each communication step h "
             f"is split into ceil(h/h_int) equal substeps (one if h <= h_int), at most "
-            f"{core.plant.MAX_SUBSTEPS}", "s", p.H_INT_MIN, p.H_INT_MAX),
+            f"{core.robot.plant.MAX_SUBSTEPS}", "s", p.H_INT_MIN, p.H_INT_MAX),
     ]
     out += per_joint(core, "qd_ref{i}", "Real", "input", "Speed reference of joint {joint}", p.JOINT_SPEED_UNITS)
     out += per_joint(core, "q{i}", "Real", "output", "Position of joint {joint} (end stops at its range)",
@@ -44,8 +44,8 @@ def variables(core) -> tuple[Var, ...]:
         # last, so that the value references of the variables before it stay as they were
         Var("setpoint_mode", "Integer", "parameter", "How the drives take the speed references "
             "qd_ref1..3 received at each communication point: " + ", ".join(
-                f"{i} {cls.name} ({cls.summary})" for i, cls in sorted(core.drives.SETPOINT_MODES.items())),
-            None, min(core.drives.SETPOINT_MODES), max(core.drives.SETPOINT_MODES)),
+                f"{i} {cls.name} ({cls.summary})" for i, cls in sorted(core.robot.drives.SETPOINT_MODES.items())),
+            None, min(core.robot.drives.SETPOINT_MODES), max(core.robot.drives.SETPOINT_MODES)),
     ]
     return tuple(out)
 
@@ -77,9 +77,9 @@ class WallMoPlant(CoreStateSlave):
     def _make(self):
         """A core Plant from the current parameter values (raises ValueError on bad ones,
         including a start pose the drives cannot hold against gravity)."""
-        plant = self._core.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload,
+        plant = self._core.robot.plant.Plant((self.q1_0, self.q2_0, self.q3_0), payload=self.payload,
                                        h_int=self.h_int, setpoint=int(self.setpoint_mode))
-        problem = self._core.dynamics.hold_problem(plant.q, plant.p)
+        problem = self._core.robot.dynamics.hold_problem(plant.q, plant.p)
         if problem:
             raise ValueError(problem)
         return plant

@@ -1,14 +1,14 @@
 """wallmo: the WallMo glass-panel mounting robot (Sloth & Pedersen, IFAC 2017).
 
 The core modules are plain Python (standard library only) and know nothing
-of FMI: :mod:`~wallmo.params` (the paper's tables), :mod:`~wallmo.kinematics`,
-:mod:`~wallmo.dynamics`, :mod:`~wallmo.drives`, :mod:`~wallmo.plant`,
-:mod:`~wallmo.primitives`, :mod:`~wallmo.limits`, :mod:`~wallmo.controller`
-with its :mod:`~wallmo.strategies` (and the robust one's :mod:`~wallmo.pathspeed`),
-:mod:`~wallmo.state`, :mod:`~wallmo.joystick`, :mod:`~wallmo.scenarios` and
+of FMI: :mod:`~wallmo.robot.params` (the paper's tables), :mod:`~wallmo.robot.kinematics`,
+:mod:`~wallmo.robot.dynamics`, :mod:`~wallmo.robot.drives`, :mod:`~wallmo.robot.plant`,
+:mod:`~wallmo.control.primitives`, :mod:`~wallmo.control.limits`, :mod:`~wallmo.control.controller`
+with its :mod:`~wallmo.control.strategies` (and the robust one's :mod:`~wallmo.control.pathspeed`),
+:mod:`~wallmo.robot.state`, :mod:`~wallmo.operation.joystick`, :mod:`~wallmo.operation.scenarios` and
 :mod:`~wallmo.signals`; they are what the FMUs bundle.  Host-side,
 with numpy: :mod:`~wallmo.simulation` (the reference simulation, exported
-here as :func:`simulate`), :mod:`~wallmo.analysis` and :mod:`~wallmo.arrays`
+here as :func:`simulate`), :mod:`~wallmo.analysis` and :mod:`~wallmo.robot.arrays`
 (the kinematics and dynamics as numpy arrays).  SI units throughout.
 
 Runs of the FMUs on the SSP, with your own FMUs in place of ours, are the API of
@@ -28,7 +28,7 @@ SUBMODULES = ("api",)
 #: Every exported name and the module it comes from, imported on first use: importing wallmo
 #: itself loads nothing (not numpy, not fmpy), so that the ``wallmo`` command takes Ctrl-C
 #: from its first moment (wallmo.console).
-EXPORTS = {"DEFAULT": "params", "RobotParams": "params", "FIELDS": "signals", "UNITS": "signals",
+EXPORTS = {"DEFAULT": "robot.params", "RobotParams": "robot.params", "FIELDS": "signals", "UNITS": "signals",
            "simulate": "simulation", **{name: "api" for name in API}}
 
 __all__ = list(EXPORTS)

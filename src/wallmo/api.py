@@ -24,11 +24,12 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from . import analysis, scenarios
-from .controller import STRATEGY_IDS
-from .params import DEFAULT, RobotParams
+from . import analysis
+from .operation import scenarios
+from .control.controller import STRATEGY_IDS
+from .robot.params import DEFAULT, RobotParams
 from .signals import FIELDS, UNITS
-from .system.run import Run, RunError
+from .system.masters.run import Run, RunError
 
 __all__ = ["MASTERS", "FIELDS", "UNITS", "Result", "RunError", "RunFailed", "run", "compare", "check_fmu",
            "path_error", "targets", "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time",
@@ -87,12 +88,12 @@ def runner(master: str) -> Callable[..., Run]:
         try:
             import libcosimpy  # noqa: F401
 
-            from .system.cosim_libcosim import run_libcosim
+            from .system.masters.cosim_libcosim import run_libcosim
         except ImportError:
             raise RunError("master libcosim needs the libcosimpy package (pip install libcosimpy)") from None
         return run_libcosim
     if master == "fmpy":
-        from .system.run import run_fmpy
+        from .system.masters.run import run_fmpy
         return run_fmpy
     raise RunError(f"master {master!r} is not one of {', '.join(MASTERS)}")
 
@@ -101,7 +102,8 @@ def default_ssp() -> Path:
     """The built WallMo.ssp (in this checkout's build/, or an installed wallmo's folder in the
     per-user cache), built first if anything changed (RunError if this installation has no FMU
     sources to build from)."""
-    from .system.project import ProjectError, ensure_built
+    from .system.fmu_build.project import ensure_built
+    from .system.fmu_build.sources import ProjectError
 
     try:
         return ensure_built()["ssp"]
@@ -166,8 +168,8 @@ def compare(scenario: str, strategies: Sequence[str] | None = None, master: str 
 def refuse_compare(fmus: Mapping[str, str | os.PathLike] | None) -> None:
     """RunError if ``compare`` cannot run with the substitutes ``fmus``: a controller without our
     'strategy' parameter would run its own law three times under three names."""
-    from .system import substitute
-    from .system.run import checked_substitutes
+    from .system.masters import substitute
+    from .system.masters.run import checked_substitutes
 
     problem = substitute.compare_problem(checked_substitutes(fmus))
     if problem:
@@ -195,13 +197,13 @@ def check_fmu(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | N
 def interface_fit(component: str, fmu: str | os.PathLike, ssp: str | os.PathLike | None = None,
                   scenario: str = scenarios.DEFAULT_SCENARIO, strategy: str = "nominal",
                   strict: bool = False, **params: Any):
-    """:func:`check_fmu`'s findings as a :class:`wallmo.system.substitute.Fit` (problems, warnings),
+    """:func:`check_fmu`'s findings as a :class:`wallmo.system.masters.substitute.Fit` (problems, warnings),
     for the parameter values a run of ``scenario`` with ``params`` would use."""
     import zipfile
 
-    from .system import substitute
-    from .system.resolved_scenario import resolve
-    from .system.run import checked_substitutes, refuse_unreached, unreadable_ssp
+    from .system.masters import substitute
+    from .system.masters.resolved_scenario import resolve
+    from .system.masters.run import checked_substitutes, refuse_unreached, unreadable_ssp
 
     ssp = Path(ssp) if ssp is not None else default_ssp()
     if not ssp.is_file():
@@ -232,9 +234,9 @@ def export(out: str | os.PathLike) -> list[Path]:
     ``out`` may be new, empty or an earlier export, which is replaced.  RunError (one line)
     if it cannot be made: another folder's files in ``out``, ``out`` not writable, no
     FMU sources to build from, no compiler for the Windows front end."""
-    from .system.export import ExportError
-    from .system.export import export as export_to
-    from .system.project import ProjectError
+    from .system.export.folder import ExportError
+    from .system.export.folder import export as export_to
+    from .system.fmu_build.sources import ProjectError
 
     try:
         return export_to(out, wallmo_version())
@@ -325,7 +327,7 @@ def wallmo_version() -> str:
 def provenance(runs: Mapping[str, Run]) -> dict[str, Any]:
     """What produced a set of runs: scenario, strategies, master, SSP (file name and SHA-256),
     every parameter value used, substituted components (file and SHA-256) and the wallmo version."""
-    from .system.run import file_sha256
+    from .system.masters.run import file_sha256
 
     first = next(iter(runs.values()))
     used = {k: v for k, v in first.used.items() if k not in ("fmu_parameters", "components")}

@@ -24,11 +24,11 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from . import scenarios
-from .controller import STRATEGY_IDS
-from .params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
-from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
-from .system.text import table_cell
+from .operation import scenarios
+from .control.controller import STRATEGY_IDS
+from .robot.params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
+from .system.masters.interrupts import INTERRUPTED, INTERRUPTED_LINE
+from .system.presentation.text import table_cell
 
 #: Summary rows shown, with their labels ("{scenario}": the scenario's name, for the rows of a
 #: scenario with rail targets: install, operator).
@@ -141,7 +141,7 @@ def _ssp_path(args: argparse.Namespace) -> Path:
 
 def _fmus(args: argparse.Namespace) -> dict[str, Path]:
     """{component: FMU path} of every --fmu COMPONENT=FILE (a component given twice is an error)."""
-    from .system.substitute import SubstitutionError, parse_fmu_option
+    from .system.masters.substitute import SubstitutionError, parse_fmu_option
 
     out: dict[str, Path] = {}
     for item in getattr(args, "fmu", None) or []:
@@ -158,7 +158,7 @@ def _fmus(args: argparse.Namespace) -> dict[str, Path]:
 def _runner(master: str):
     """The run function of a co-simulation master (CliError if it is not installed)."""
     from .api import runner
-    from .system.run import RunError
+    from .system.masters.run import RunError
 
     try:
         return runner(master)
@@ -169,7 +169,7 @@ def _runner(master: str):
 def _run_all(args: argparse.Namespace, strategies: Sequence[str]):
     """{strategy: api.Result}; a run that fails part way ends the list (its Result has ``error``)."""
     from . import api
-    from .system.progress import RunProgress
+    from .system.presentation.progress import RunProgress
 
     _runner(args.master)
     ssp = _ssp_path(args)
@@ -192,8 +192,8 @@ def _write_outputs(results, out: Path, scenario: str) -> list[Path]:
     from .analysis import PATH_ERROR_UNITS
     from .api import summary_json
     from .signals import UNITS
-    from .system.plots import plot_compare, plot_joints, plot_tracking
-    from .system.run import units_path, write_csv
+    from .system.presentation.plots import plot_compare, plot_joints, plot_tracking
+    from .system.masters.run import units_path, write_csv
 
     out.mkdir(parents=True, exist_ok=True)
     written = []
@@ -217,7 +217,7 @@ def _write_outputs(results, out: Path, scenario: str) -> list[Path]:
 def _report_runs(args: argparse.Namespace, results) -> int:
     """Print the header and summary of ``results``, publish their outputs into --out; a run
     that failed part way has its completed steps written, and its error on stderr (status 1)."""
-    from .system.run import publish_outputs
+    from .system.masters.run import publish_outputs
 
     done = {n: r for n, r in results.items() if r.ok}
     failed = [r for r in results.values() if not r.ok]
@@ -249,8 +249,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from .joystick import Profile
-    from .system import sweep
+    from .operation.joystick import Profile
+    from .system.studies import sweep
 
     strategies = args.strategy or list(STRATEGY_IDS)
     steps = args.step or [scenarios.STEP]
@@ -307,7 +307,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_study(args: argparse.Namespace) -> int:
-    from .system.study import run_all
+    from .system.studies.study import run_all
 
     for p in run_all(_ssp_path(args), Path(args.out), progress=print if args.verbose else None):
         print(f"wrote {p}")
@@ -317,8 +317,8 @@ def cmd_study(args: argparse.Namespace) -> int:
 def cmd_check(args: argparse.Namespace) -> int:
     import zipfile
 
-    from .system.run import unreadable_ssp
-    from .system.ssp import check_ssp
+    from .system.masters.run import unreadable_ssp
+    from .system.ssp.format import check_ssp
 
     path = Path(args.ssp_file)
     if not path.is_file():
@@ -353,8 +353,8 @@ def cmd_check(args: argparse.Namespace) -> int:
 def cmd_fmu_add_units(args: argparse.Namespace) -> int:
     """A copy of a candidate FMU (or, with --in-place, the file itself) with the SSD's units on
     the connectors that declare none; it must pass fmpy's validation."""
-    from .system.fmu_units import add_units
-    from .system.substitute import SubstitutionError, normalise
+    from .system.masters.fmu_units import add_units
+    from .system.masters.substitute import SubstitutionError, normalise
 
     fmu = Path(args.fmu_file)
     out = fmu if args.in_place else Path(args.o) if args.o else fmu.with_name(f"{fmu.stem}-units.fmu")
@@ -381,8 +381,8 @@ def cmd_accept(args: argparse.Namespace) -> int:
 
     from .acceptance.cases import quick
     from .acceptance.report import write_summary
-    from .system import interrupts
-    from .system.run import file_sha256
+    from .system.masters import interrupts
+    from .system.masters.run import file_sha256
 
     if importlib.util.find_spec("pytest") is None:
         raise CliError("wallmo accept runs its cases with pytest, which is not installed (pip install pytest)")
@@ -395,7 +395,7 @@ def cmd_accept(args: argparse.Namespace) -> int:
     results = out / "cases"
     junit = Path(args.junitxml) if args.junitxml else out / "junit.xml"
     if args.junitxml:                   # refused now, not after the suite has run
-        from .system.run import output_folder_problem
+        from .system.masters.run import output_folder_problem
 
         problem = (f"--junitxml {junit}: is a folder, not a file" if junit.is_dir()
                    else output_folder_problem(junit.parent, keep=False))
@@ -446,7 +446,7 @@ def cmd_build(args: argparse.Namespace) -> int:
     """The built files, the core modules each FMU bundles, and what was rebuilt (or that
     everything was up to date)."""
     from .system.fmu_build import bundle_summary
-    from .system.project import ensure_built
+    from .system.fmu_build.project import ensure_built
 
     rebuilt: list[str] = []
     paths = ensure_built(force=args.force, rebuilt=rebuilt)
@@ -693,15 +693,15 @@ class StdoutGuard:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from .system.project import ProjectError
-    from .system.run import RunError
+    from .system.fmu_build.sources import ProjectError
+    from .system.masters.run import RunError
 
     if not isinstance(sys.stdout, StdoutGuard):
         sys.stdout = StdoutGuard(sys.stdout)
     args = parser().parse_args(argv)
     try:
         if getattr(args, "out", None):          # fail before a run, not after it
-            from .system.run import output_folder_problem
+            from .system.masters.run import output_folder_problem
             problem = output_folder_problem(args.out, keep=False)    # made when there is output
             if problem:
                 raise CliError(problem)

@@ -19,8 +19,8 @@ def script() -> None:
     pythonfmu), so the output is flushed and the process ends with main's status.  An
     interrupt at any moment, the end included, gives one line and status 130.
     """
-    from .system import interrupts
-    from .system.interrupts import INTERRUPTED, INTERRUPTED_LINE
+    from .system.masters import interrupts
+    from .system.masters.interrupts import INTERRUPTED, INTERRUPTED_LINE
 
     interrupts.install()
     try:

@@ -16,11 +16,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .controller import Controller, Inputs
-from .plant import Plant
-from .scenarios import Scenario, get
+from .control.controller import Controller, Inputs
+from .robot.plant import Plant
+from .operation.scenarios import Scenario, get
 from .signals import BOOL_FIELDS, FIELDS, INT_FIELDS
-from .strategies import Strategy
+from .control.strategies import Strategy
 
 #: numpy dtype of a result: one field per :data:`FIELDS`.
 DTYPE = np.dtype([(f, np.int32 if f in INT_FIELDS else np.bool_ if f in BOOL_FIELDS
@@ -32,8 +32,8 @@ def simulate(scenario: str | Scenario = "lift", strategy: str | int = "nominal",
     """Run a scenario; return a structured array with the fields of :data:`FIELDS`.
 
     Args:
-        scenario: a name of :data:`wallmo.scenarios.BUILDERS` or a Scenario.
-        strategy: a name or FMU id of :data:`wallmo.controller.STRATEGY_IDS`
+        scenario: a name of :data:`wallmo.operation.scenarios.BUILDERS` or a Scenario.
+        strategy: a name or FMU id of :data:`wallmo.control.controller.STRATEGY_IDS`
             ("nominal" 0, "paper" 1, "robust" 2).
         params: scenario parameters, e.g. ``q0`` [rad, m, rad], ``payload``
             [kg], ``s_max`` (the primitive's s_max [m/s or rad/s]), ``step``
@@ -54,7 +54,7 @@ def simulate_scenario(sc: Scenario, strategy: str | int | Strategy = "nominal",
     """Simulate a Scenario object (see :func:`simulate`); ``strategy`` as :func:`simulate` takes it
     or a Strategy object; ``steps``: the communication steps [s] one after the other, as a master
     that varies its step takes them (None: ``sc.step`` to ``sc.stop_time``); ``controller``:
-    further keywords of :class:`wallmo.controller.Controller` (e.g. ``delay``)."""
+    further keywords of :class:`wallmo.control.controller.Controller` (e.g. ``delay``)."""
     if steps is None:
         h = sc.step
         n = int(round(sc.stop_time / h))

@@ -15,7 +15,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from wallmo.system import fmu_build
-from wallmo.system import ssp as ssp_module
+from wallmo.system.ssp import format as ssp_module
 
 MODELS = tuple(fmu_build.SLAVES)
 #: The builds the checkers judge: the default one, and the portable one that is given to other
@@ -234,7 +234,7 @@ def append(path: Path, code: str) -> int:
     ("\n\ndef f():\n    import importlib\n    return importlib.import_module('scipy')\n", "scipy"),
     ("\n\ndef f():\n    return __import__('fmpy')\n", "fmpy"),
     ("import json, matplotlib.pyplot\n", "matplotlib.pyplot"),
-    ("import wallmo.params\n", "wallmo.params"),                            # the host's package
+    ("import wallmo.robot.params\n", "wallmo.robot.params"),                            # the host's package
 ])
 def test_core_importing_outside_the_standard_library_is_refused(tmp_path, code, module):
     core = core_copy(tmp_path)
@@ -258,7 +258,7 @@ def test_core_importing_outside_the_standard_library_is_refused(tmp_path, code, 
     ("\n\ndef f():\n    from .simulation import simulate\n",
      "imports 'numpy'", "(simulation.py is bundled because controller.py:{line} imports it)"),
     ("from . import analysis\n", "imports 'numpy'", "(analysis.py is bundled because controller.py:{line} imports it)"),
-    ("from .system import run\n", "imports 'numpy'", "(system/run.py is bundled because controller.py:{line} imports it)"),
+    ("from .system import run\n", "imports 'numpy'", "(system/masters/run.py is bundled because controller.py:{line} imports it)"),
     ("from .nowhere import x\n", "{controller}:{line}: imports the core module 'nowhere', which is not bundled: "
      "{core} has no such module", ""),
     ("from .. import x\n", "{controller}:{line}: 'from .. import x' reaches outside the bundled modules", ""),

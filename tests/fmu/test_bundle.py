@@ -14,7 +14,7 @@ from fmpy import read_model_description
 
 from wallmo.system import fmu_build
 from wallmo.system.fmu_build import reach
-from wallmo.system.ssp import COMPONENTS, scenario_values
+from wallmo.system.ssp.format import COMPONENTS, scenario_values
 
 from .test_build import append, core_copy
 
@@ -82,10 +82,10 @@ def slave_copy(tmp_path: Path, monkeypatch, model: str, edit) -> Path:
 def test_a_slave_using_an_undeclared_core_module_is_refused(tmp_path, monkeypatch):
     """The plant slave reaching the joint-limit guard without declaring it: the build refuses
     it, naming the file, the line and the module, and writes no FMU."""
-    use = "\n\ndef margin(core):\n    return core.limits.MARGIN\n"
+    use = "\n\ndef margin(core):\n    return core.control.limits.MARGIN\n"
     line = fmu_build.SLAVES["WallMoPlant"].read_text().count("\n") + 4
     slave = slave_copy(tmp_path, monkeypatch, "WallMoPlant", lambda text: text + use)
-    with pytest.raises(ValueError, match=re.escape(f"{slave}:{line}: uses core.limits, which its CORE_MODULES "
+    with pytest.raises(ValueError, match=re.escape(f"{slave}:{line}: uses core.control.limits, which its CORE_MODULES "
                                                    "does not declare")):
         fmu_build.build_fmu("WallMoPlant", tmp_path / "out")
     assert not (tmp_path / "out" / "WallMoPlant.fmu").exists()
@@ -95,13 +95,13 @@ def test_a_slave_using_an_undeclared_core_module_is_refused(tmp_path, monkeypatc
 
 
 @pytest.mark.parametrize("source, problem", [
-    (b'CORE_MODULES = ("params",)\n', "CORE_MODULES declares 'params', which it never uses as core.params"),
+    (b'CORE_MODULES = ("params",)\n', "CORE_MODULES declares 'params', which it never uses as core.robot.params"),
     (b'CORE_MODULES = ("nowhere",)\nx = core.nowhere\n', "CORE_MODULES declares 'nowhere', which is not a module"),
-    (b'CORE_MODULES = ("strategies.base",)\nx = core.strategies\n', "declares 'strategies.base', which is not a module"),
-    (b'CORE_MODULES = ("params",)\nx = core.params\ny = getattr(core, "plant")\n',
+    (b'CORE_MODULES = ("strategies.base",)\nx = core.control.strategies\n', "declares 'strategies.base', which is not a module"),
+    (b'CORE_MODULES = ("params",)\nx = core.robot.params\ny = getattr(core, "plant")\n',
      "s.py:3: reaches the core by a computed name"),
-    (b'CORE_MODULES = tuple(["params"])\nx = core.params\n', "CORE_MODULES must be assigned once, a literal tuple"),
-    (b'def f(self):\n    return self._core.plant\n', "s.py:2: uses core.plant, which its CORE_MODULES does not declare"),
+    (b'CORE_MODULES = tuple(["params"])\nx = core.robot.params\n', "CORE_MODULES must be assigned once, a literal tuple"),
+    (b'def f(self):\n    return self._core.robot.plant\n', "s.py:2: uses core.robot.plant, which its CORE_MODULES does not declare"),
 ])
 def test_the_declared_core_is_what_the_file_uses(source, problem):
     roots, problems = reach.root_problems(source, "s.py")
@@ -162,7 +162,7 @@ def test_the_defaults_are_the_default_scenarios_to_the_bit(built, model, core):
         data = zf.read(f"resources/{fmu_build.DEFAULTS_FILE}")
     assert data == fmu_build.defaults_json(model, core)
     defaults = json.loads(data)
-    name = core.scenarios.DEFAULT_SCENARIO
+    name = core.operation.scenarios.DEFAULT_SCENARIO
     comp = next(c for c, m in COMPONENTS.items() if m == model)
     values = {k.split(".", 1)[1]: v for k, v in scenario_values(name, core).items() if k.startswith(comp + ".")}
     assert defaults["scenario"] == name and values
@@ -171,7 +171,7 @@ def test_the_defaults_are_the_default_scenarios_to_the_bit(built, model, core):
     starts = {v.name: v.start for v in md.modelVariables}
     for key, value in values.items():
         assert type(value)(starts[key]) == value, key
-    sc = core.scenarios.get(name)
+    sc = core.operation.scenarios.get(name)
     assert (float(md.defaultExperiment.stopTime), float(md.defaultExperiment.stepSize)) == \
         (defaults["experiment"]["stop_time"], defaults["experiment"]["step_size"]) == \
         (round(sc.n_steps * sc.step, 12), sc.step)

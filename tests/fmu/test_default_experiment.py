@@ -9,7 +9,7 @@ import pytest
 from fmpy import read_model_description
 
 from wallmo.system import fmu_build
-from wallmo import scenarios
+from wallmo.operation import scenarios
 
 MODELS = tuple(fmu_build.SLAVES)
 

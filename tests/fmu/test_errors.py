@@ -167,7 +167,7 @@ def test_plant_takes_a_communication_step_shorter_than_its_internal_step(fmu):
 def test_plant_refuses_a_step_it_would_take_too_long_to_integrate(fmu, core):
     p = fmu("WallMoPlant")
     p.init()
-    limit = core.plant.MAX_SUBSTEPS
+    limit = core.robot.plant.MAX_SUBSTEPS
     error_with(p, lambda: p.fmu.doStep(0.0, 1e3), "needs 1e+06 RK4 substeps of at most h_int = 0.001 s; "
                f"the plant takes at most MAX_SUBSTEPS = {limit} per step (h <= {limit * 1e-3:g} s)")
     p.fmu.reset()                                       # FMI 2: reset after fmi2Error

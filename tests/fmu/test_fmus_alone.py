@@ -131,11 +131,11 @@ def test_outputs_change_only_in_do_step(built, logged, model):
 
 
 def test_plant_holds_its_pose_with_zero_reference(built, core):
-    sc = core.scenarios.get("install")
+    sc = core.operation.scenarios.get("install")
     res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.5, output_interval=H)
     q = np.column_stack([res["q1"], res["q2"], res["q3"]])
     assert np.abs(q - np.array(sc.q0)).max() < 1e-9
-    x0 = core.kinematics.forward(sc.q0)
+    x0 = core.robot.kinematics.forward(sc.q0)
     assert np.abs(np.column_stack([res["x"], res["y"], res["theta"]]) - x0).max() < 1e-9
     assert not res["sat1"].any() and not res["stop2"].any()
 
@@ -143,7 +143,7 @@ def test_plant_holds_its_pose_with_zero_reference(built, core):
 def test_plant_parameters_and_start_values(built, core):
     md = read_model_description(str(built["WallMoPlant"]))
     start = {v.name: v.start for v in md.modelVariables}
-    sc = core.scenarios.get("install")
+    sc = core.operation.scenarios.get("install")
     assert [float(start[f"q{i}_0"]) for i in (1, 2, 3)] == list(sc.q0)
     assert all(start[f"q{i}"] is None for i in (1, 2, 3))            # computed at initialisation
     q0 = (1.1, 0.8, 0.4708)
@@ -161,7 +161,7 @@ def test_plant_follows_a_speed_reference(built):
 
 def test_joystick_plays_its_profile(built, core):
     for scenario, name in ((4, "install"), (1, "lift")):
-        prof = core.scenarios.get(name).profile
+        prof = core.operation.scenarios.get(name).profile
         res = simulate_fmu(str(built["WallMoJoystick"]), stop_time=min(prof.end_time, 3.0),
                            output_interval=0.01, start_values={"scenario": scenario})
         want = np.array([prof.sample(t) for t in res["time"]])
@@ -206,7 +206,7 @@ def test_each_fmu_alone_runs_at_fmpys_default_step(built, core, model, stop_time
     n = round(stop_time / step)
     assert len(res) == n + 1 and np.allclose(np.diff(res["time"]), step, rtol=1e-9, atol=0)
     if model == "WallMoPlant":            # zero speed references: the drives hold the start pose
-        q0 = core.scenarios.get("install").q0
+        q0 = core.operation.scenarios.get("install").q0
         for i in (1, 2, 3):
             assert np.abs(res[f"q{i}"] - q0[i - 1]).max() <= 1e-12
             assert np.abs(res[f"qd{i}"]).max() <= 1e-12
@@ -215,7 +215,7 @@ def test_each_fmu_alone_runs_at_fmpys_default_step(built, core, model, stop_time
         for i in (1, 2, 3):
             assert (res[f"qd_ref{i}"] == 0.0).all()
     else:                                 # the install profile, held after its end (5.8 s)
-        prof = core.scenarios.get("install").profile
+        prof = core.operation.scenarios.get("install").profile
         want = np.array([prof.sample(t) for t in res["time"]])
         assert np.array_equal(res["mode"], want[:, 0].astype(int))
         assert np.abs(res["alpha"] - want[:, 1]).max() <= 1e-12
@@ -227,7 +227,7 @@ def test_plant_alone_converges_first_order_in_the_communication_step(built):
     substep of their own length): fmpy holds the input sampled at each step's start, an O(h)
     error, so the joints converge at order 1 (measured 1.00-1.03; the speeds, which saturate,
     1.0-1.8; theta = q1 + q3 - pi/2, whose first-order errors cancel here, 1.8)."""
-    from wallmo.system.reference import input_array
+    from wallmo.system.export.reference import input_array
 
     inp = input_array("WallMoPlant", built["WallMoPlant"])
     steps = (0.25e-3, 0.5e-3, 1e-3, 2e-3)
@@ -252,7 +252,7 @@ def test_plant_setpoint_mode_is_a_documented_parameter_and_changes_the_drives(bu
     for mode in (0, 1):
         res = simulate_fmu(str(built["WallMoPlant"]), stop_time=0.05, output_interval=H,
                            start_values={"setpoint_mode": mode, "qd_ref3": 0.005})
-        plant = core.plant.Plant(core.scenarios.get("install").q0, setpoint=mode)
+        plant = core.robot.plant.Plant(core.operation.scenarios.get("install").q0, setpoint=mode)
         for _ in range(3):          # fmpy's result rows from t = 0, the input set from the start
             plant.step((0.0, 0.0, 0.005), H)
         assert res["q3"][3] == pytest.approx(plant.q[2], abs=1e-12)

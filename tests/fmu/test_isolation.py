@@ -92,16 +92,16 @@ def test_fmus_run_where_the_project_is_not_importable(built, tmp_path):
 
 
 def test_fmu_ignores_the_hosts_wallmo(built, tmp_path):
-    import wallmo.plant   # the project's copy, loaded in this (host) process
+    import wallmo.robot.plant   # the project's copy, loaded in this (host) process
 
-    host_file = Path(wallmo.plant.__file__).resolve()
+    host_file = Path(wallmo.robot.plant.__file__).resolve()
     unzip = fmpy.extract(str(built["WallMoPlant"]), str(tmp_path / "plant"))
     res = fmpy.simulate_fmu(unzip, stop_time=0.01, output_interval=0.001)
     assert np.isfinite(res["q1"]).all()
     cores = [m for n, m in sys.modules.items() if n.startswith("_wallmo_core_plant_") and n.endswith(".plant")]
-    assert cores and all(m.Plant is not wallmo.plant.Plant for m in cores)
+    assert cores and all(m.Plant is not wallmo.robot.plant.Plant for m in cores)
     assert all(Path(m.__file__).resolve() != host_file for m in cores)
-    assert sys.modules["wallmo.plant"] is wallmo.plant
+    assert sys.modules["wallmo.robot.plant"] is wallmo.robot.plant
     # nor the project's plain copy of the shared helpers, loaded here by the build
     project_slave = fmu_build.load_slave("WallMoPlant")
     project_support = sys.modules[project_slave.Var.__module__]

@@ -12,9 +12,9 @@ import time
 import pytest
 from fmpy import extract
 
-from wallmo.controller import STRATEGY_IDS
-from wallmo.kinematics import inverse
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.control.controller import STRATEGY_IDS
+from wallmo.robot.kinematics import inverse
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
 
 from ..profiles import FmuSystem, random_scenario
 

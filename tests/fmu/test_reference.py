@@ -11,8 +11,8 @@ from fmpy import read_model_description
 from fmpy.util import read_csv
 
 from wallmo.system import fmu_build
-from wallmo.system import reference
-from wallmo.system.run import units_path
+from wallmo.system.export import reference
+from wallmo.system.masters.run import units_path
 
 MODELS = tuple(fmu_build.SLAVES)
 REGENERATE = "if the change is intended, run `python build_fmus.py --reference` and review the diff"

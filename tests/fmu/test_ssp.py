@@ -15,8 +15,8 @@ from lxml import etree
 
 from wallmo.system import fmu_build
 import wallmo
-from wallmo.system import ssp as ssp_module
-from wallmo.system.ssp import component_bindings, parameter_set_entries, validate_ssv
+from wallmo.system.ssp import format as ssp_module
+from wallmo.system.ssp.format import component_bindings, parameter_set_entries, validate_ssv
 
 NS = ssp_module.NS
 
@@ -169,12 +169,12 @@ def test_fmpy_runs_the_broken_variants_silently_or_fails_without_saying_where(bu
 def test_ssv_values_come_from_the_scenario(core, name):
     values = ssp_module.read_ssv(fmu_build.SSP_SRC / f"{name}.ssv")
     assert values == ssp_module.scenario_values(name)
-    sc = core.scenarios.get(name)
+    sc = core.operation.scenarios.get(name)
     assert (values["plant.q1_0"], values["plant.q2_0"], values["plant.q3_0"]) == sc.q0
     assert values["plant.payload"] == sc.payload
     assert (values["controller.s_max_move"], values["controller.s_max_slide"],
             values["controller.s_max_lift"]) == sc.s_max
-    assert core.scenarios.SCENARIO_IDS[values["joystick.scenario"]] == name
+    assert core.operation.scenarios.SCENARIO_IDS[values["joystick.scenario"]] == name
     assert type(values["joystick.scenario"]) is int and type(values["plant.payload"]) is float
 
 
@@ -212,7 +212,7 @@ def test_fmpy_parameter_set_keeps_types():
 
 
 def test_install_runs_under_fmpy(built, core):
-    sc = core.scenarios.get("install")
+    sc = core.operation.scenarios.get("install")
     ps = ssp_module.fmpy_parameter_set(ssp_module.scenario_values("install"))
     res = simulate_ssp(str(built["ssp"]), stop_time=0.1, step_size=sc.step, parameter_set=ps)
     assert len(res) == 100
@@ -226,7 +226,7 @@ def test_install_runs_under_fmpy(built, core):
 
 @pytest.mark.parametrize("strategy", [0, 1])
 def test_lift_under_fmpy_equals_the_reference_simulation(built, core, strategy):
-    sc = core.scenarios.get("lift")
+    sc = core.operation.scenarios.get("lift")
     values = ssp_module.scenario_values("lift")
     values["controller.strategy"] = strategy
     res = simulate_ssp(str(built["ssp"]), stop_time=sc.stop_time, step_size=sc.step,
@@ -241,7 +241,7 @@ def test_lift_under_fmpy_equals_the_reference_simulation(built, core, strategy):
 
 
 def test_embedded_profile_plays_in_a_bare_run(built, core, tmp_path):
-    prof = core.joystick.Profile.from_rows([(0.0, 3, 0.0, 1.0), (0.1, 3, 0.5, 0.8), (0.2, 3, 0.0, 0.8)])
+    prof = core.operation.joystick.Profile.from_rows([(0.0, 3, 0.0, 1.0), (0.1, 3, 0.5, 0.8), (0.2, 3, 0.0, 0.8)])
     csv = tmp_path / "p.csv"
     prof.to_csv(csv)
     fmu = ssp_module.embed_profile(built["WallMoJoystick"], csv, tmp_path / "J.fmu")
@@ -290,7 +290,7 @@ def test_result_units_are_the_fmus_units(built):
     """The units sidecar of a result (wallmo.UNITS) says what the FMU variable behind each
     column declares; Booleans and Integers are counts or flags, "1"."""
     from wallmo import UNITS
-    from wallmo.system.run import SOURCES
+    from wallmo.system.masters.run import SOURCES
 
     fmus = ssp_module.fmu_variables(built["ssp"])
     assert set(UNITS) == set(SOURCES) | {"time"} and UNITS["time"] == "s"

@@ -16,8 +16,8 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from wallmo.system import fmu_build
-from wallmo.system import ssp as ssp_module
-from wallmo.strategies import STRATEGIES
+from wallmo.system.ssp import format as ssp_module
+from wallmo.control.strategies import STRATEGIES
 
 H = 1e-3
 STEPS = 1000            # 1 s
@@ -95,7 +95,7 @@ def plant_input(k: int) -> dict:
 def controller_input(core):
     """Lift stick and a plant that moves, with joint 1 flagged saturated in windows (so the
     paper strategy switches its leader)."""
-    sc = core.scenarios.get("lift")
+    sc = core.operation.scenarios.get("lift")
     q0 = sc.q0
 
     def at(k: int) -> dict:

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 
 from wallmo.system import fmu_build
-from wallmo.system.resolved_scenario import resolve
-from wallmo.system.run import SOURCES, run_fmpy
-from wallmo.system.ssp import COMPONENTS
+from wallmo.system.masters.resolved_scenario import resolve
+from wallmo.system.masters.run import SOURCES, run_fmpy
+from wallmo.system.ssp.format import COMPONENTS
 
 MASTER = Path(__file__).with_name("stdlib_master.py")
 
@@ -39,7 +39,7 @@ def run_master(fmus: dict[str, str], scenario: str, strategy: str, steps: int, w
     core = fmu_build.load_bundled_core()
     tables = {comp: fmu_build.variables(model, core) for comp, model in COMPONENTS.items()}
     job = {"fmus": fmus, "parameters": resolve(scenario, strategy, {}).values,
-           "connections": fmu_build.connections(tables), "step": core.scenarios.get(scenario).step,
+           "connections": fmu_build.connections(tables), "step": core.operation.scenarios.get(scenario).step,
            "steps": steps, "out": str(work / f"{scenario}_{strategy}.json")}
     job_file = work / f"{scenario}_{strategy}_job.json"
     job_file.write_text(json.dumps(job))

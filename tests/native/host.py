@@ -19,9 +19,10 @@ from pathlib import Path
 from fmpy import read_model_description
 
 from wallmo.system import fmu_build
-from wallmo.system import fmi_status, reference
-from wallmo.system.resolved_scenario import resolve
-from wallmo.system.run import SOURCES
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system.export import reference
+from wallmo.system.masters.resolved_scenario import resolve
+from wallmo.system.masters.run import SOURCES
 
 SOURCE = Path(__file__).with_name("wallmo_host.c")
 #: The hosts' platform layer, which each host includes.
@@ -103,7 +104,7 @@ def ssp_plan(ssp: Path, scenario: str, strategy: str, folder: Path, plan: Path, 
     the scenario's ``n`` steps; records wallmo's result fields."""
     from fmpy.ssp.ssd import find_components, get_connections, read_ssd
 
-    from wallmo import scenarios
+    from wallmo.operation import scenarios
 
     sc = scenarios.get(scenario)
     n = n if n is not None else int(round(sc.stop_time / sc.step))

@@ -10,10 +10,10 @@ from pathlib import Path
 import pytest
 
 from wallmo.system import fmu_build
-from wallmo.system import ssp as ssp_module
+from wallmo.system.ssp import format as ssp_module
 from tests.native import host
 from tests.native.test_native_host import MODELS, matches_reference
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 
 pytest.importorskip("ziglang")
 
@@ -23,7 +23,7 @@ import sys
 from pathlib import Path
 from wallmo.system import fmu_build
 from tests.native import host
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 out = Path(sys.argv[1])
 print(fmi_status.compiler())
 print(fmi_status.compiler_id())

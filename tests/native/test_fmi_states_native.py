@@ -16,7 +16,7 @@ from wallmo.system import fmu_build
 from tests.fmu.fmi_states import (ERROR, ERROR_STATE, FATAL_STATE, INIT, INSTANTIATED, STATES, STEP, TABLE,
                                   TERMINATED, WARNING, expected)
 from tests.native import host as native
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 
 SOURCE = Path(__file__).with_name("fmi_states_host.c")
 #: The host's short names of the states (plan words).

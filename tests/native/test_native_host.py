@@ -18,11 +18,12 @@ import pytest
 from fmpy.util import read_csv
 
 from wallmo.system import fmu_build
-from wallmo.system import ssp as ssp_module
+from wallmo.system.ssp import format as ssp_module
 from tests.fmu.test_reference import _close
 from tests.native import host
-from wallmo.system import fmi_status, reference
-from wallmo.system.run import run_fmpy
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system.export import reference
+from wallmo.system.masters.run import run_fmpy
 
 MODELS = tuple(fmu_build.SLAVES)
 STRATEGIES = ("nominal", "paper", "robust")

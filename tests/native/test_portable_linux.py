@@ -22,9 +22,11 @@ from fmpy.util import read_csv
 
 from tests.native import host
 from tests.native.test_native_host import fatal_lines, max_diff
-from wallmo.system import fmi_status, fmu_build, reference
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system import fmu_build
+from wallmo.system.export import reference
 from wallmo.system.fmu_build import runtime_linux, runtime_linux_stdlib
-from wallmo.system.run import run_fmpy
+from wallmo.system.masters.run import run_fmpy
 
 MODELS = tuple(fmu_build.SLAVES)
 STRATEGIES = ("nominal", "paper", "robust")
@@ -220,7 +222,7 @@ def test_python_hosts_use_their_own_interpreter_and_give_the_same_bits(built, bu
     assert f"running in the CPython {VERSION} already started" in out and OWN not in out, out
     masters = [run_fmpy]
     try:
-        from wallmo.system.cosim_libcosim import run_libcosim
+        from wallmo.system.masters.cosim_libcosim import run_libcosim
         import libcosimpy  # noqa: F401
         masters.append(run_libcosim)
     except ImportError:

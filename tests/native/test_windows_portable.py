@@ -22,9 +22,10 @@ from tests.native.test_fmi_states_native import SOURCE as STATES_SOURCE
 from tests.native.test_fmi_states_native import misuse_plan, misuse_problems, parse, plan as states_plan, \
     table_problems
 from tests.native.test_native_host import matches_reference
-from wallmo.system import fmi_status, fmu_build
+from wallmo.system.fmu_build import fmi_status
+from wallmo.system import fmu_build
 from wallmo.system.fmu_build.runtime_windows import RUNTIME_DIR
-from wallmo.system.run import run_fmpy
+from wallmo.system.masters.run import run_fmpy
 
 pytestmark = winelib.marks()
 MODELS = tuple(fmu_build.SLAVES)

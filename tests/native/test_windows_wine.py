@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 
 from tests.native import host, wine as winelib
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 
 pytestmark = winelib.marks()
 #: Relative agreement of the wine and the Linux run (wine's libm is not glibc's).

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from tests.native import host
-from wallmo.system import fmi_status
+from wallmo.system.fmu_build import fmi_status
 from wallmo.system.fmu_build.python_embed import EMBED_DLL, cache_folder, embeddable_python  # noqa: F401
 
 WINE_CANDIDATES = ("wine64", "/usr/lib/wine/wine64")

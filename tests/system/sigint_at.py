@@ -118,7 +118,7 @@ def _arm(phase: str) -> None:
     elif phase == "step":
         sys.meta_path.insert(0, _SlaveHook(PLANT_SLAVE, phase, _signal_in_do_step))
     elif phase == "write":
-        from wallmo.system import run
+        from wallmo.system.masters import run
         _before(run, "write_csv", phase)
     elif phase == "sweep-start":
         import dask.distributed

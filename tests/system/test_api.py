@@ -11,8 +11,8 @@ import pytest
 
 import wallmo
 from wallmo import analysis
-from wallmo.params import DEFAULT
-from wallmo.system.run import file_sha256, read_csv
+from wallmo.robot.params import DEFAULT
+from wallmo.system.masters.run import file_sha256, read_csv
 
 
 def test_import_wallmo_loads_neither_the_system_layer_nor_fmpy():
@@ -69,7 +69,7 @@ def test_install_targets(built):
 def test_a_run_makes_its_scenario_once(built, monkeypatch):
     """wallmo.run makes the scenario with the run's parameters once and hands it down; the
     built-in stick it is compared with is made at most once in a process."""
-    from wallmo import scenarios
+    from wallmo.operation import scenarios
 
     calls = []
     get = scenarios.get

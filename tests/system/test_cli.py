@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from wallmo.system.run import read_csv
+from wallmo.system.masters.run import read_csv
 
 
 def wallmo(*args, cwd=None):

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from wallmo.system import run as run_mod
+from wallmo.system.masters import run as run_mod
 
 #: The checkout: the folder ``python -m tests.system.sigint_at`` runs in.
 ROOT = Path(__file__).resolve().parents[2]

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from wallmo import scenarios
+from wallmo.operation import scenarios
 
 RUN = ["run", "lift"]
 INSTALL = ["run", "install"]

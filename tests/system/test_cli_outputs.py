@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from tests.system.test_cli_errors import one_line_error, wallmo
-from wallmo.system.run import read_csv
+from wallmo.system.masters.run import read_csv
 
 
 def run_ok(*args, **kw):

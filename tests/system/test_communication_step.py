@@ -17,12 +17,12 @@ from fmpy import extract
 from fmpy.ssp.simulation import add_path, free_fmu, instantiate_fmu, simulate_ssp
 from fmpy.ssp.ssd import find_components, find_connectors, get_connections, read_ssd
 
-from wallmo import scenarios
+from wallmo.operation import scenarios
 from wallmo.analysis import summary
-from wallmo.study_cases import varying_steps
-from wallmo.system.resolved_scenario import resolve
-from wallmo.system.run import align_fmpy
-from wallmo.system.ssp import fmpy_parameter_set
+from wallmo.system.studies.cases import varying_steps
+from wallmo.system.masters.resolved_scenario import resolve
+from wallmo.system.masters.run import align_fmpy
+from wallmo.system.ssp.format import fmpy_parameter_set
 
 STEPS = (0.25e-3, 0.5e-3, 0.75e-3, 1e-3, 2e-3)
 COMMON = 6e-3            #: every step of STEPS divides it

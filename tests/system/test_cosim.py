@@ -3,10 +3,10 @@ import numpy as np
 import pytest
 
 import wallmo
-import wallmo.kinematics
-from wallmo import scenarios
+import wallmo.robot.kinematics
+from wallmo.operation import scenarios
 from wallmo.analysis import path_error
-from wallmo.system.run import run_fmpy
+from wallmo.system.masters.run import run_fmpy
 
 COMPARED = ("q1", "q2", "q3", "x", "y", "theta")
 
@@ -43,7 +43,7 @@ def test_lift_in_the_ssp_unsaturated_stays_on_the_path(built):
 
 def test_lift_in_the_ssp_nominal_leaves_the_path_fig9(built):
     run = run_fmpy(built["ssp"], "lift", "nominal")
-    x0 = wallmo.kinematics.forward(scenarios.get("lift").q0)[0]
+    x0 = wallmo.robot.kinematics.forward(scenarios.get("lift").q0)[0]
     assert np.max(np.abs(run.data["x"] - x0)) >= 10e-3
 
 

@@ -25,9 +25,10 @@ from fmpy.util import read_csv, read_ref_opt_file
 
 import wallmo
 from tests.system.test_cli_errors import one_line_error, wallmo as wallmo_cli
-from wallmo import scenarios
-from wallmo.system import export as export_mod
-from wallmo.system import fmu_build, reference
+from wallmo.operation import scenarios
+from wallmo.system.export import folder as export_mod
+from wallmo.system import fmu_build
+from wallmo.system.export import reference
 
 MODELS = tuple(fmu_build.SLAVES)
 VERSION = wallmo.api.wallmo_version()
@@ -215,7 +216,7 @@ def test_the_default_path_loads_nothing_export_needs(built):
     the export nor the documentation's renderer."""
     code = ("import sys; from wallmo.system import fmu_build; import wallmo.cli; "
             f"fmu_build.build_all({str(built['ssp'].parent)!r}, sync_sources=False); "
-            "print(sorted(m for m in ('markdown', 'wallmo.system.export', 'fmpy.cross_check') if m in sys.modules))")
+            "print(sorted(m for m in ('markdown', 'wallmo.system.export.folder', 'fmpy.cross_check') if m in sys.modules))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip() == "[]"

@@ -1,4 +1,4 @@
-"""wallmo.system.interrupts in this process: SIGINT inside a deferred block waits for the next
+"""wallmo.system.masters.interrupts in this process: SIGINT inside a deferred block waits for the next
 checkpoint, and reaches the handler the program had; children started inside never see it.
 The signal is sent by the test itself (os.kill), so it arrives when the test says."""
 from __future__ import annotations
@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from wallmo.system import interrupts
+from wallmo.system.masters import interrupts
 
 
 def sigint() -> None:

@@ -8,10 +8,10 @@ import pytest
 
 pytest.importorskip("libcosimpy")
 
-from wallmo.system import ssp as ssp_mod  # noqa: E402
-from wallmo.system.cosim_libcosim import applies_unchanged, run_libcosim  # noqa: E402
-from wallmo.system.resolved_scenario import resolve  # noqa: E402
-from wallmo.system.run import RunError, read_csv, run_fmpy  # noqa: E402
+from wallmo.system.ssp import format as ssp_mod  # noqa: E402
+from wallmo.system.masters.cosim_libcosim import applies_unchanged, run_libcosim  # noqa: E402
+from wallmo.system.masters.resolved_scenario import resolve  # noqa: E402
+from wallmo.system.masters.run import RunError, read_csv, run_fmpy  # noqa: E402
 
 POSE = ("x", "y", "theta")
 

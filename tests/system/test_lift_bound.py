@@ -1,6 +1,6 @@
 """Robust's Lift up on the SSP under fmpy against the time-optimal bounds, 40-130 kg.
 
-The bounds (wallmo.system.time_optimal) use the same torque limits and dynamics as the
+The bounds (wallmo.system.studies.time_optimal) use the same torque limits and dynamics as the
 plant; the safe bound also requires that the arm can stop at the end of the joint-limit
 guard's segment.  No controller keeping the panel on its path can beat either: a ratio
 below 1 means a wrong bound or a plant that breaks its limits.  How close robust comes is
@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import pytest
 
-from wallmo.study_cases import BOUND_PAYLOADS, BOUND_SPEED, StudyCase
-from wallmo.system import study as system_study
-from wallmo.system.run import run_fmpy
+from wallmo.system.studies.cases import BOUND_PAYLOADS, BOUND_SPEED, StudyCase
+from wallmo.system.studies import study as system_study
+from wallmo.system.masters.run import run_fmpy
 
 
 @pytest.mark.parametrize("payload", BOUND_PAYLOADS)

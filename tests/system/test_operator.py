@@ -10,9 +10,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wallmo import scenarios, simulation
-from wallmo.system.run import run_fmpy
-from wallmo.system.study import PATH_ERROR_STRETCH_MM
+from wallmo.operation import scenarios
+from wallmo import simulation
+from wallmo.system.masters.run import run_fmpy
+from wallmo.system.studies.study import PATH_ERROR_STRETCH_MM
 
 PAYLOADS = (40.0, 90.0, 130.0)
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import wallmo
-from wallmo.system import plots, sweep
+from wallmo.system.presentation import plots
+from wallmo.system.studies import sweep
 
 
 @pytest.fixture(scope="module")

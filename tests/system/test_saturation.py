@@ -1,4 +1,4 @@
-"""The saturation study's goals (wallmo.system.study) on the SSP under fmpy's master at 1 ms.
+"""The saturation study's goals (wallmo.system.studies.study) on the SSP under fmpy's master at 1 ms.
 
 Every case runs the co-simulation; the nominal and robust strategies for all
 24 cases are in the default suite, the paper's law and the full report
@@ -9,11 +9,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wallmo import simulation, study_cases
-from wallmo.drives import HELD, SETPOINT_MODES, InterpolatedSetpoint
-from wallmo.params import DEFAULT
-from wallmo.system import study as system_study
-from wallmo.system.run import run_fmpy
+from wallmo import simulation
+from wallmo.system.studies import cases as study_cases
+from wallmo.robot.drives import HELD, SETPOINT_MODES, InterpolatedSetpoint
+from wallmo.robot.params import DEFAULT
+from wallmo.system.studies import study as system_study
+from wallmo.system.masters.run import run_fmpy
 
 CASES = study_cases.cases()
 IDS = [f"{c.name}-{c.payload:g}kg" for c in CASES]
@@ -113,7 +114,7 @@ _HELD_RAMP = ("the held setpoint's in-step effort ramp, a property of the drives
               "brake); joint 1 reaches its limit in the cruise, each followed by the back-off of 0.1 of sdd that keeps "
               "the grid's Slides on their path (0.02: 1.042x at 130 kg, 0.65 mm in the grid; "
               "docs/mechanisms.md); with the payload known, an offline planner through the same loop "
-              "still takes 1.057-1.121x (wallmo.system.achievable, a local optimum)")
+              "still takes 1.057-1.121x (wallmo.system.studies.achievable, a local optimum)")
 LIFT_TIME_XFAIL = {
     (HELD, 40.0): f"measured 1.121x: {_GUARD}; and {_HELD_RAMP}",
     (HELD, 60.0): f"measured 1.103x: {_GUARD}; and {_HELD_RAMP}",

@@ -20,8 +20,8 @@ def test_scipy_is_a_runtime_dependency():
 
 
 def test_the_time_optimal_bound_is_part_of_the_package():
-    """The study's bound comes from wallmo.system.time_optimal; nothing of bench/ is imported."""
-    code = ("import sys; from wallmo.system import study; b = study.time_optimal_bounds([90.0], speeds=(3.0,)); "
+    """The study's bound comes from wallmo.system.studies.time_optimal; nothing of bench/ is imported."""
+    code = ("import sys; from wallmo.system.studies import study; b = study.time_optimal_bounds([90.0], speeds=(3.0,)); "
             "print(round(b[90.0]['free'], 6)); "
             "print(sorted(m for m in sys.modules if 'bench' in m))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd="/")
@@ -61,7 +61,7 @@ def test_the_safe_bound_section_needs_no_toppra(tmp_path, built):
     """The one part of the study that used toppra (the safe optimum's speed at 0.3 m and its
     braking, at 40 kg) on a real SSP run, where toppra cannot be imported; its numbers are
     toppra's where toppra is installed here."""
-    code = ("import sys; from wallmo.system import study; "
+    code = ("import sys; from wallmo.system.studies import study; "
             f"rows = study.lift_bound_rows({str(built['ssp'])!r}, [], payloads=(40.0,)); "
             "print('\\n'.join(study._report_safe_bound(rows))); "
             "print('toppra' in sys.modules and sys.modules['toppra'] is not None)")
@@ -71,7 +71,7 @@ def test_the_safe_bound_section_needs_no_toppra(tmp_path, built):
     assert p.stdout.splitlines()[-1] == "False"
     assert "| 40 |" in p.stdout
     pytest.importorskip("toppra")
-    from wallmo.system import time_optimal as to
+    from wallmo.system.studies import time_optimal as to
     sd, a = to.safe_motion_at(40.0, 0.3, method="toppra")
     assert f"The safe optimal motion at 40 kg brakes at up to {a:.3g} m/s^2 and passes 0.3 m at {sd:.3g} m/s." \
         in p.stdout
@@ -95,7 +95,7 @@ def test_a_study_that_fails_while_writing_leaves_docs_as_it_was(tmp_path, monkey
     """The runs are replaced by stand-ins (they take minutes); the study then fails while it
     writes, after its figures are written: docs/ keeps its old files byte for byte and gets no
     new one, and a folder that did not exist is not left behind."""
-    from wallmo.system import study
+    from wallmo.system.studies import study
 
     monkeypatch.setattr(study, "run_study", lambda *a, **k: ([], {}, {}))
     for name in ("robustness_grid", "install_full_speed", "step_table", "lift_scenario", "lift_bound_rows",

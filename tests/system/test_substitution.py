@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import wallmo
-from wallmo.system.run import read_csv
+from wallmo.system.masters.run import read_csv
 
 MASTERS = ["fmpy", "libcosim"]
 

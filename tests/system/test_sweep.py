@@ -7,9 +7,9 @@ import pytest
 
 import wallmo
 from wallmo.analysis import summary
-from wallmo.controller import STRATEGY_IDS
-from wallmo.params import PAYLOAD_RANGE
-from wallmo.system import sweep
+from wallmo.control.controller import STRATEGY_IDS
+from wallmo.robot.params import PAYLOAD_RANGE
+from wallmo.system.studies import sweep
 
 pytest.importorskip("dask.distributed")
 

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from wallmo import scenarios
+from wallmo.operation import scenarios
 from wallmo.acceptance.criteria import AtRest, MeasuredRun, OnPath, Reaches, Travels
-from wallmo.kinematics import forward
-from wallmo.params import DEFAULT
-from wallmo.primitives import LIFT, MOVE, SLIDE
+from wallmo.robot.kinematics import forward
+from wallmo.robot.params import DEFAULT
+from wallmo.control.primitives import LIFT, MOVE, SLIDE
 from wallmo.simulation import DTYPE
 
 XE0 = forward(scenarios.LIFT_Q0, DEFAULT)

@@ -1,4 +1,4 @@
-"""The achievable Lift (wallmo.system.achievable): the lower bound's latency comes from the loop,
+"""The achievable Lift (wallmo.system.studies.achievable): the lower bound's latency comes from the loop,
 and the optimizer returns a feasible profile no slower than where it started."""
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from wallmo import analysis, simulation
-from wallmo.scenarios import LIFT_DISTANCE, STEP
-from wallmo.system import achievable as ac
-from wallmo.system import time_optimal as to
+from wallmo.operation.scenarios import LIFT_DISTANCE, STEP
+from wallmo.system.studies import achievable as ac
+from wallmo.system.studies import time_optimal as to
 
 
 @pytest.mark.parametrize("mode", [0, 1])

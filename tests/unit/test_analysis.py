@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from wallmo.analysis import leader_switches, path_error, summary, time_to_reach
-from wallmo.params import DEFAULT
+from wallmo.robot.params import DEFAULT
 from wallmo.simulation import DTYPE
 
 

@@ -140,14 +140,14 @@ def test_the_scan_finds_loading_by_path():
     assert loads_by_path(ast.parse("import runpy\n")) and loads_by_path(ast.parse("exec(open(p).read())\n"))
     assert imported("plant.py", ast.parse("from .system import run\n")) == {"wallmo.system"}
     assert imported("strategies/x.py", ast.parse("from ..system.ssp import NS\n")) == {"wallmo.system.ssp"}
-    assert layer_of_import("wallmo.system.run") == "system"
+    assert layer_of_import("wallmo.system.masters.run") == "system"
     assert layer_of_import("wallmo.api") == "api" and layer("acceptance/plugin.py") == "api"
 
 
 def test_the_front_end_and_the_shared_helpers_agree_with_the_build_on_names():
     """CORE_DIR, DEFAULTS_FILE and the front end's file and variable names are typed in C and in
     the slaves' helpers as well as in the build: the build checks that they agree, and the check can fail."""
-    from wallmo.system import fmi_status
+    from wallmo.system.fmu_build import fmi_status
     from wallmo.system.fmu_build import FMI_STATUS_SRC, SUPPORT, bundle
 
     c = FMI_STATUS_SRC.read_text()
@@ -168,9 +168,159 @@ def test_without_the_checkout_the_build_says_what_is_missing(monkeypatch, tmp_pa
     anything."""
     from wallmo.system import fmu_build
     from wallmo.system.fmu_build import sources
-    from wallmo.system.project import ProjectError
+    from wallmo.system.fmu_build.sources import ProjectError
 
     monkeypatch.setattr(sources, "SUPPORT", tmp_path / "fmus" / "common" / "wallmo_fmu_support.py")
     with pytest.raises(ProjectError, match=r"wallmo_fmu_support\.py is missing.*pip install -e \."):
         fmu_build.build_all(tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+#: The core by side of the system, and what each may import of the core (docs/architecture.md):
+#: the arm knows nothing of control, control knows the arm, operation drives the control.
+CORE_SIDES = {
+    "robot": {"robot"},
+    "control": {"robot", "control"},
+    "operation": {"robot", "control", "operation"},
+    "signals": set(),
+    "simulation": {"robot", "control", "operation", "signals"},
+    "analysis": {"robot", "control", "operation", "signals"},
+    "__init__": set(),
+}
+#: The rooms of system/, and the other rooms each may import (docs/architecture.md).
+ROOMS = {
+    "presentation": set(),
+    "ssp": set(),
+    "masters": {"ssp", "presentation"},
+    "fmu_build": {"ssp"},
+    "export": {"fmu_build", "masters", "ssp"},
+    "studies": {"masters", "presentation"},
+}
+
+
+def side(rel: str) -> str:
+    """The side of a core file: its folder (robot, control, operation) or its module's name."""
+    return rel.split("/")[0] if "/" in rel else rel.removesuffix(".py")
+
+
+def room(rel: str) -> str | None:
+    """The room of a file of system/ (None for system/__init__.py)."""
+    parts = rel.split("/")
+    return parts[1] if len(parts) > 2 else None
+
+
+def wallmo_parts(name: str) -> list[str]:
+    """The parts of an imported wallmo name below ``wallmo`` ([] for anything else)."""
+    parts = name.split(".")
+    return parts[1:] if parts[0] == "wallmo" else []
+
+
+@pytest.mark.parametrize("rel", sorted(r for r in modules() if layer(r) == "core"))
+def test_each_side_of_the_core_imports_only_the_sides_below_it(rel):
+    assert side(rel) in CORE_SIDES, f"{rel}: a core module outside the sides of docs/architecture.md"
+    allowed = CORE_SIDES[side(rel)] | {side(rel)}
+    found = {parts[0] for n in imported(rel, modules()[rel]) if (parts := wallmo_parts(n))}
+    assert found <= allowed, f"{rel} ({side(rel)}) imports {sorted(found - allowed)} of the core"
+
+
+@pytest.mark.parametrize("rel", sorted(r for r in modules() if r.startswith("system/") and room(r)))
+def test_each_room_of_system_imports_only_the_rooms_it_stands_on(rel):
+    assert room(rel) in ROOMS, f"{rel}: a room of system/ that docs/architecture.md does not describe"
+    allowed = ROOMS[room(rel)] | {room(rel)}
+    found = {parts[1] for n in imported(rel, modules()[rel])
+             if len(parts := wallmo_parts(n)) > 1 and parts[0] == "system"}
+    assert found <= allowed, f"{rel} ({room(rel)}) imports the rooms {sorted(found - allowed)}"
+
+
+def test_system_has_no_loose_modules():
+    """Every module of system/ is in a room (the package file alone excepted)."""
+    assert sorted(r for r in modules() if r.startswith("system/") and room(r) is None) == ["system/__init__.py"]
+
+
+def import_graph(trees: dict[str, ast.Module]) -> dict[str, set[str]]:
+    """Module -> the package modules it imports (lazy imports included).  ``from . import x``
+    of a submodule x is an edge to x only: importing a submodule runs its package's file, but
+    that never comes back to the importer unless the package file imports it, which is an edge
+    of its own."""
+    names = {}
+    for rel in trees:
+        parts = ["wallmo", *rel.removesuffix(".py").split("/")]
+        names[rel] = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+    known = set(names.values())
+
+    def resolve(n: str) -> str:
+        while n and n not in known:
+            n = n.rpartition(".")[0]
+        return n
+
+    graph = {}
+    for rel, tree in trees.items():
+        package = names[rel].split(".") if rel.endswith("__init__.py") else names[rel].split(".")[:-1]
+        out = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                out |= {resolve(a.name) for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = package[:len(package) - node.level + 1] if node.level else []
+                head = ".".join(base + ([node.module] if node.module else []))
+                subs = {f"{head}.{a.name}" for a in node.names}
+                out |= {s for s in subs if s in known}
+                if any(s not in known for s in subs):
+                    out.add(resolve(head))
+        graph[names[rel]] = out - {"", names[rel]}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while not component or component[-1] != v:
+                component.append(stack.pop())
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_module_imports_itself_back_through_others():
+    assert cycles(import_graph(modules())) == []
+
+
+def test_the_circle_check_finds_a_circle():
+    """It can fail: a package file that imports a submodule which imports a name of the package
+    file back is the circle the build once had (ProjectError)."""
+    trees = {"system/fmu_build/__init__.py": ast.parse("from .sources import ROOT\n"),
+             "system/fmu_build/sources.py": ast.parse("from .project import ProjectError\n"),
+             "system/fmu_build/project.py": ast.parse("from . import build_all\n")}
+    assert cycles(import_graph(trees)) == [["wallmo.system.fmu_build", "wallmo.system.fmu_build.project",
+                                            "wallmo.system.fmu_build.sources"]]
+    trees["system/fmu_build/sources.py"] = ast.parse("class ProjectError(RuntimeError): ...\n")
+    trees["system/fmu_build/project.py"] = ast.parse("from . import build_all\nfrom .sources import ProjectError\n")
+    assert cycles(import_graph(trees)) == []
+
+
+def test_the_side_and_room_checks_can_fail():
+    assert side("robot/plant.py") == "robot" and side("signals.py") == "signals"
+    up = ast.parse("from ..control.limits import guard_path\n")
+    assert {wallmo_parts(n)[0] for n in imported("robot/plant.py", up)} - CORE_SIDES["robot"] == {"control"}
+    across = ast.parse("from ..masters.run import run_fmpy\n")
+    found = {wallmo_parts(n)[1] for n in imported("system/fmu_build/x.py", across)}
+    assert found - ROOMS["fmu_build"] - {"fmu_build"} == {"masters"}

@@ -4,11 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from wallmo import scenarios, strategies
-from wallmo.controller import STRATEGY_IDS, Controller, Inputs, strategy_name
-from wallmo.kinematics import forward, solve_jacobian
-from wallmo.plant import Plant
-from wallmo.scenarios import LIFT_Q0
+from wallmo.operation import scenarios
+from wallmo.control import strategies
+from wallmo.control.controller import STRATEGY_IDS, Controller, Inputs, strategy_name
+from wallmo.robot.kinematics import forward, solve_jacobian
+from wallmo.robot.plant import Plant
+from wallmo.operation.scenarios import LIFT_Q0
 from wallmo.simulation import simulate, simulate_scenario
 
 ZERO = (0.0, 0.0, 0.0)
@@ -92,7 +93,7 @@ def _closed_loop(ctrl, plant, sc, k0, n):
 def test_state_round_trip_resumes_bit_identically(strategy):
     """The saturating Lift: state taken after 0.1 s and restored into fresh objects resumes exactly.
     The controller's state is its 17 numbers (the last two: its last step and whether the step has
-    varied), the predictor's 25 (wallmo.prediction), the payload estimate's 9 (wallmo.payload), then the strategy's (robust: the planner's 37, its top speed, the
+    varied), the predictor's 25 (wallmo.control.prediction), the payload estimate's 9 (wallmo.control.payload), then the strategy's (robust: the planner's 37, its top speed, the
     3 drives' unexplained efforts, their 3 guard shares and whether those are held)."""
     sc = scenarios.get("lift")
     ctrl, plant = Controller(strategy, s_max=sc.s_max), Plant(sc.q0, payload=sc.payload)

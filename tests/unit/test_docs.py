@@ -6,8 +6,8 @@ import dataclasses
 import re
 from pathlib import Path
 
-from wallmo.pathspeed import DEFAULT_TUNING
-from wallmo.strategies import robust
+from wallmo.control.pathspeed import DEFAULT_TUNING
+from wallmo.control.strategies import robust
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = ROOT / "docs"

@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from wallmo import arrays, dynamics
-from wallmo.arrays import rk4_stability_limit
-from wallmo.drives import solve_drives
-from wallmo.params import DEFAULT, H_INT_MAX
-from wallmo.plant import Plant
-from wallmo.scenarios import LIFT_Q0, get
+from wallmo.robot import arrays, dynamics
+from wallmo.robot.arrays import rk4_stability_limit
+from wallmo.robot.drives import solve_drives
+from wallmo.robot.params import DEFAULT, H_INT_MAX
+from wallmo.robot.plant import Plant
+from wallmo.operation.scenarios import LIFT_Q0, get
 from wallmo.simulation import simulate_scenario
 
 from .test_kinematics import random_joints

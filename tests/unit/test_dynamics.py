@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from wallmo import arrays, dynamics
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
-from wallmo.scenarios import LIFT_Q0
+from wallmo.robot import arrays, dynamics
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.operation.scenarios import LIFT_Q0
 
 from .test_kinematics import random_joints
 

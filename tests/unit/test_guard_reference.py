@@ -1,6 +1,6 @@
 """The joint-limit guard's scalar code equals its plain reference form, bit for bit.
 
-``wallmo.limits`` evaluates the braking terms once per s, keeps the segment and end brakes per
+``wallmo.control.limits`` evaluates the braking terms once per s, keeps the segment and end brakes per
 primitive and start pose, and skips the cap where bounds over a path cell show the guard cannot
 bind.  The reference below is the guard written out plainly (every term at every call, sums by
 ``sum()``): on sample states, binding or not, both give the same floats.
@@ -12,15 +12,15 @@ import random
 
 import pytest
 
-from wallmo import limits
-from wallmo.dynamics import arm_model
-from wallmo.kinematics import forward, inverse, solve_jacobian
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
-from wallmo.primitives import LIFT, MOVE, SLIDE
-from wallmo.scenarios import INSTALL_Q0, LIFT_Q0
-from wallmo.limits import BRAKE_SHARE
-from wallmo.strategies.robust import DEMAND_RISE, SHARE_TRUSTED
-from wallmo.study_cases import START
+from wallmo.control import limits
+from wallmo.robot.dynamics import arm_model
+from wallmo.robot.kinematics import forward, inverse, solve_jacobian
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.control.primitives import LIFT, MOVE, SLIDE
+from wallmo.operation.scenarios import INSTALL_Q0, LIFT_Q0
+from wallmo.control.limits import BRAKE_SHARE
+from wallmo.control.strategies.robust import DEMAND_RISE, SHARE_TRUSTED
+from wallmo.system.studies.cases import START
 
 H = 1e-3
 

@@ -30,10 +30,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from wallmo.controller import STRATEGY_IDS
-from wallmo.kinematics import inverse
-from wallmo.limits import LOAD_MAX, gravity_load
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.control.controller import STRATEGY_IDS
+from wallmo.robot.kinematics import inverse
+from wallmo.control.limits import LOAD_MAX, gravity_load
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
 from wallmo.simulation import simulate_scenario
 
 from ..profiles import random_scenario

@@ -1,7 +1,7 @@
 """Joystick profiles: interpolation, and rejection of bad files with file and line."""
 import pytest
 
-from wallmo.joystick import ALPHA_RATE_MAX, Profile, ProfileError
+from wallmo.operation.joystick import ALPHA_RATE_MAX, Profile, ProfileError
 
 
 def write(tmp_path, text, name="p.csv"):

@@ -4,9 +4,9 @@ import math
 import numpy as np
 import pytest
 
-from wallmo.arrays import jacobian, jacobian_dot
-from wallmo.kinematics import check_joint_limits, forward, inverse, solve_jacobian
-from wallmo.params import DEFAULT
+from wallmo.robot.arrays import jacobian, jacobian_dot
+from wallmo.robot.kinematics import check_joint_limits, forward, inverse, solve_jacobian
+from wallmo.robot.params import DEFAULT
 
 
 def random_joints(n, seed=0, p=DEFAULT):

@@ -1,4 +1,4 @@
-"""The joint-limit guard (wallmo.limits): safe workspace, path segment, braking, lead."""
+"""The joint-limit guard (wallmo.control.limits): safe workspace, path segment, braking, lead."""
 from __future__ import annotations
 
 import math
@@ -6,14 +6,14 @@ import math
 import numpy as np
 import pytest
 
-from wallmo import limits
-from wallmo.arrays import inverse_dynamics
-from wallmo.controller import Controller, Inputs
-from wallmo.kinematics import forward, inverse, solve_jacobian
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
-from wallmo.primitives import BY_MODE, LIFT, MOVE, SLIDE
-from wallmo.scenarios import INSTALL_Q0, LIFT_Q0
-from wallmo.strategies.robust import SHARE_TRUSTED
+from wallmo.control import limits
+from wallmo.robot.arrays import inverse_dynamics
+from wallmo.control.controller import Controller, Inputs
+from wallmo.robot.kinematics import forward, inverse, solve_jacobian
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.control.primitives import BY_MODE, LIFT, MOVE, SLIDE
+from wallmo.operation.scenarios import INSTALL_Q0, LIFT_Q0
+from wallmo.control.strategies.robust import SHARE_TRUSTED
 
 H = 1e-3
 PRIMS = (MOVE, SLIDE, LIFT)
@@ -215,7 +215,7 @@ def test_robust_guard_shares_follow_the_model_error_and_are_held_while_braking()
     """Robust's guards budget SHARE_TRUSTED of what a drive has left where the arm model explains the
     drive's effort, BRAKE_SHARE from ERROR_TOL of its limit unexplained (linear in between), and hold
     the shares from the step the guard first brakes the demand, whatever the efforts do then."""
-    from wallmo.strategies.robust import ERROR_TOL, Robust
+    from wallmo.control.strategies.robust import ERROR_TOL, Robust
 
     law = Robust(DEFAULT)
     law.reset()

@@ -1,4 +1,4 @@
-"""The operator in the loop (wallmo.operator) against a panel that follows the stick exactly.
+"""The operator in the loop (wallmo.operation.operator) against a panel that follows the stick exactly.
 
 The panel here is an ideal arm: each primitive's coordinate moves at alpha * s_max along
 its path, one step after the stick (as the co-simulation's controller acts on the stick
@@ -10,9 +10,9 @@ import math
 
 import pytest
 
-from wallmo import operator as op
-from wallmo import scenarios
-from wallmo.joystick import ALPHA_RATE_MAX, Profile
+from wallmo.operation import operator as op
+from wallmo.operation import scenarios
+from wallmo.operation.joystick import ALPHA_RATE_MAX, Profile
 
 H = 1e-3
 S_MAX = (1.5, 3.0, 3.0)

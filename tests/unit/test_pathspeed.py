@@ -1,4 +1,4 @@
-"""The robust strategy's path-speed planner (wallmo.pathspeed) and its use in the controller."""
+"""The robust strategy's path-speed planner (wallmo.control.pathspeed) and its use in the controller."""
 from __future__ import annotations
 
 import math
@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from wallmo import simulation, study_cases
+from wallmo import simulation
+from wallmo.system.studies import cases as study_cases
 from wallmo.analysis import summary
-from wallmo.params import DEFAULT
-from wallmo.pathspeed import (DEFAULT_TUNING, EffortModel, JointEffortConstraint, RobustPathSpeed,
-                              model_interval)
-from wallmo.state import state_size
+from wallmo.robot.params import DEFAULT
+from wallmo.control.pathspeed import DEFAULT_TUNING, EffortModel, JointEffortConstraint, RobustPathSpeed, model_interval
+from wallmo.robot.state import state_size
 
 H = 1e-3
 
@@ -206,7 +206,7 @@ def test_robust_holds_the_paper_lift_for_every_payload(payload):
 
 
 def test_robust_mode_change_waits_until_the_path_is_at_rest():
-    from wallmo.controller import Controller, Inputs
+    from wallmo.control.controller import Controller, Inputs
 
     c = Controller("robust", s_max=(0.1, 3.0, 3.0))
     q, qd, tau, sat = (1.1, 0.8, 0.4708), (0.0,) * 3, (475.0, 865.0, 0.0), (False,) * 3

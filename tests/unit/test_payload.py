@@ -1,16 +1,18 @@
-"""The payload interval identified online (wallmo.payload) and the guard's budget narrowed to it."""
+"""The payload interval identified online (wallmo.control.payload) and the guard's budget narrowed to it."""
 from __future__ import annotations
 
 import pytest
 
-from wallmo import limits, payload, scenarios, simulation
-from wallmo.controller import Controller, Inputs
-from wallmo.dynamics import arm_model
-from wallmo.kinematics import forward, inverse
-from wallmo.params import DEFAULT, PAYLOAD_RANGE
-from wallmo.primitives import LIFT
-from wallmo.scenarios import LIFT_Q0
-from wallmo.study_cases import START
+from wallmo.control import limits, payload
+from wallmo.operation import scenarios
+from wallmo import simulation
+from wallmo.control.controller import Controller, Inputs
+from wallmo.robot.dynamics import arm_model
+from wallmo.robot.kinematics import forward, inverse
+from wallmo.robot.params import DEFAULT, PAYLOAD_RANGE
+from wallmo.control.primitives import LIFT
+from wallmo.operation.scenarios import LIFT_Q0
+from wallmo.system.studies.cases import START
 
 H = 1e-3
 POSES = [LIFT_Q0, *START.values()]
@@ -127,7 +129,7 @@ def test_the_robust_guard_brakes_within_the_identified_interval_and_leaves_room_
     clip (the efforts here are those of an arm at rest: the planner identifies no bound from
     them, and the arm model's bound at the interval handed shapes the path, at the whole range
     4.7 m/s^2 of its heavier end, so that Lift comes to rest after about 0.58 s)."""
-    from wallmo.strategies.robust import Robust
+    from wallmo.control.strategies.robust import Robust
 
     xe0 = forward(LIFT_Q0, DEFAULT)
     s_lo, s_hi = limits.path_interval(LIFT, xe0)
@@ -175,7 +177,7 @@ def test_the_guard_alone_costs_little_against_the_safe_bound(m):
     """With the acceleration of the free optimum (the constant one that reaches 0.3 m at t*),
     braking within the identified interval's efforts reaches 0.3 m within 1.02 t*_safe
     (measured 1.011x at 40 kg, 1.003x at 60); the whole range's budget took 1.097x and 1.032x."""
-    from wallmo.system import time_optimal as to
+    from wallmo.system.studies import time_optimal as to
 
     free = to.lift_time_optimal(m, method="integration")
     safe = to.safe_lift_time_optimal(m, method="integration")

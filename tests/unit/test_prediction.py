@@ -1,15 +1,16 @@
-"""Exchange-delay compensation (wallmo.prediction) and what it does to the tracking."""
+"""Exchange-delay compensation (wallmo.control.prediction) and what it does to the tracking."""
 import math
 
 import pytest
 
-from wallmo import analysis, scenarios
-from wallmo.controller import Controller, Inputs
-from wallmo.kinematics import forward
-from wallmo.prediction import JACOBI_DELAY, MAX_DELAY, Predictor
-from wallmo.scenarios import LIFT_Q0
+from wallmo import analysis
+from wallmo.operation import scenarios
+from wallmo.control.controller import Controller, Inputs
+from wallmo.robot.kinematics import forward
+from wallmo.control.prediction import JACOBI_DELAY, MAX_DELAY, Predictor
+from wallmo.operation.scenarios import LIFT_Q0
 from wallmo.simulation import simulate_scenario
-from wallmo.study_cases import STEP_CASES
+from wallmo.system.studies.cases import STEP_CASES
 
 NOSAT = (False, False, False)
 H = 1e-3

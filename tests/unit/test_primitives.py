@@ -4,11 +4,10 @@ import math
 import numpy as np
 import pytest
 
-from wallmo.kinematics import forward, joint3_origin
-from wallmo.params import DEFAULT
-from wallmo.primitives import (BY_MODE, LIFT, MOVE, SLIDE, can_lead, gamma, joint_rates,
-                               joints_on_path, lift_gamma_closed_form)
-from wallmo.scenarios import LIFT_Q0
+from wallmo.robot.kinematics import forward, joint3_origin
+from wallmo.robot.params import DEFAULT
+from wallmo.control.primitives import BY_MODE, LIFT, MOVE, SLIDE, can_lead, gamma, joint_rates, joints_on_path, lift_gamma_closed_form
+from wallmo.operation.scenarios import LIFT_Q0
 
 XE0 = forward(LIFT_Q0)
 

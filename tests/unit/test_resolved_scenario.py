@@ -1,4 +1,4 @@
-"""A scenario resolved once for a run (wallmo.system.resolved_scenario): what the FMUs get, and
+"""A scenario resolved once for a run (wallmo.system.masters.resolved_scenario): what the FMUs get, and
 whether the joystick plays its built-in stick."""
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import dataclasses
 
 import pytest
 
-from wallmo import scenarios
-from wallmo.system.resolved_scenario import resolve
-from wallmo.system.ssp import scenario_values
+from wallmo.operation import scenarios
+from wallmo.system.masters.resolved_scenario import resolve
+from wallmo.system.ssp.format import scenario_values
 
 
 @pytest.mark.parametrize("name", list(scenarios.BUILDERS))

@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from wallmo import scenarios
-from wallmo.controller import Controller, Inputs
-from wallmo.plant import Plant
+from wallmo.operation import scenarios
+from wallmo.control.controller import Controller, Inputs
+from wallmo.robot.plant import Plant
 from wallmo.signals import FIELDS
 from wallmo.simulation import DTYPE, simulate
 

@@ -1,12 +1,12 @@
-"""The drives' setpoint modes (wallmo.drives.SETPOINT_MODES): held (the paper's) and interpolated."""
+"""The drives' setpoint modes (wallmo.robot.drives.SETPOINT_MODES): held (the paper's) and interpolated."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from wallmo import drives
-from wallmo.plant import Plant
-from wallmo.scenarios import LIFT_Q0, get
+from wallmo.robot import drives
+from wallmo.robot.plant import Plant
+from wallmo.operation.scenarios import LIFT_Q0, get
 from wallmo.simulation import simulate
 
 H = 1e-3
@@ -70,7 +70,7 @@ def test_interpolating_drives_report_the_effort_they_give():
     at the step's end, the sample the controller sees; the interpolating drive's effort is nearly
     flat in the step.  Measured as the gap between the sampled effort of joint 1 and the mean
     effort that moved the arm (inverse dynamics of the motion) while robust accelerates."""
-    from wallmo.system.study import effort_use
+    from wallmo.system.studies.study import effort_use
 
     gap = {}
     for mode in drives.SETPOINT_MODES:

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from wallmo import scenarios
-from wallmo.plant import MAX_SUBSTEPS, Plant, substeps
-from wallmo.scenarios import LIFT_Q0
+from wallmo.operation import scenarios
+from wallmo.robot.plant import MAX_SUBSTEPS, Plant, substeps
+from wallmo.operation.scenarios import LIFT_Q0
 from wallmo.simulation import simulate_scenario
-from wallmo.study_cases import varying_steps
+from wallmo.system.studies.cases import varying_steps
 
 
 @pytest.mark.parametrize("h, h_int, n", [

@@ -1,4 +1,4 @@
-"""Time-optimal Lift (wallmo.system.time_optimal): toppra vs numerical integration.
+"""Time-optimal Lift (wallmo.system.studies.time_optimal): toppra vs numerical integration.
 
 Reference numbers (0.3 m Lift from LIFT_Q0, from rest, end velocity free,
 Table 3 torque limits, project dynamics):
@@ -17,10 +17,10 @@ import math
 import numpy as np
 import pytest
 
-from wallmo.arrays import inverse_dynamics
-from wallmo.params import DEFAULT
-from wallmo.scenarios import LIFT_DISTANCE, LIFT_Q0
-from wallmo.system import time_optimal as to
+from wallmo.robot.arrays import inverse_dynamics
+from wallmo.robot.params import DEFAULT
+from wallmo.operation.scenarios import LIFT_DISTANCE, LIFT_Q0
+from wallmo.system.studies import time_optimal as to
 
 #: toppra grid for the tests.  Collocation on a uniform grid is first order in
 #: the grid step: measured relative error vs the adaptive integration is
@@ -136,8 +136,8 @@ SAFE_PAYLOADS = (40.0, 60.0, 90.0, 110.0, 130.0)
 
 
 def test_guard_segment_ends_where_q2_reaches_its_margin():
-    from wallmo.kinematics import forward, inverse
-    from wallmo.limits import MARGIN
+    from wallmo.robot.kinematics import forward, inverse
+    from wallmo.control.limits import MARGIN
     s_end = to.guard_segment_end()
     x0, y0, th0 = forward(LIFT_Q0)
     q = inverse((x0, y0 + s_end, th0), check_limits=False)

@@ -1,5 +1,5 @@
 """Tracking at full stick speed from random start poses (a fixed seed), with the exchange delay
-compensated (wallmo.prediction).
+compensated (wallmo.control.prediction).
 
 A case: a start pose anywhere in the guard's safe workspace (tests/profiles.random_start), a
 payload of 40-130 kg, one primitive at the paper's fast path speed (Move 1.5 m/s, Slide 3 rad/s,
@@ -27,8 +27,9 @@ import random
 import numpy as np
 import pytest
 
-from wallmo import analysis, scenarios
-from wallmo.params import PAYLOAD_RANGE
+from wallmo import analysis
+from wallmo.operation import scenarios
+from wallmo.robot.params import PAYLOAD_RANGE
 from wallmo.simulation import simulate_scenario
 
 from ..profiles import FAST_S_MAX, random_start

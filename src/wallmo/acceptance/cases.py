@@ -4,8 +4,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from .. import api, scenarios, study_cases
-from ..params import DEFAULT
+from .. import api
+from ..operation import scenarios
+from ..system.studies import cases as study_cases
+from ..robot.params import DEFAULT
 from .criteria import (AtRest, EffortsWithinLimits, Finite, MeasuredRun, NoEndStop, OnPath, Reaches, Seated,
                        Travels)
 

@@ -64,8 +64,8 @@ class Bench:
     def bounds(self) -> dict:
         """Time-optimal Lift times per payload (for the Lift-up strokes' length)."""
         if self._bounds is None:
-            from ..study_cases import PAYLOADS
-            from ..system.study import time_optimal_bounds
+            from ..system.studies.cases import PAYLOADS
+            from ..system.studies.study import time_optimal_bounds
             self._bounds = time_optimal_bounds(PAYLOADS)
         return self._bounds
 
@@ -73,7 +73,7 @@ class Bench:
         """The FMU that plays ``component``: the candidate, else ours from the SSP."""
         if component in self.fmus:
             return self.fmus[component]
-        from ..system.ssp import COMPONENTS
+        from ..system.ssp.format import COMPONENTS
 
         path = self.scratch / f"{COMPONENTS[component]}.fmu"
         if not path.is_file():
@@ -102,7 +102,7 @@ class Bench:
             return
         from ..analysis import PATH_ERROR_UNITS
         from ..signals import UNITS
-        from ..system.run import write_csv
+        from ..system.masters.run import write_csv
 
         self.results.mkdir(parents=True, exist_ok=True)
         doc: dict[str, Any] = {"case": case_id, "failures": failures}
@@ -113,7 +113,7 @@ class Bench:
 
 
 def make_bench(config, scratch: Path) -> Bench:
-    from ..system.substitute import SubstitutionError, normalise, parse_fmu_option
+    from ..system.masters.substitute import SubstitutionError, normalise, parse_fmu_option
 
     try:
         fmus = normalise(dict(parse_fmu_option(item) for item in _option(config, "fmu", [])))

@@ -16,7 +16,7 @@ import tempfile
 from dataclasses import dataclass
 from typing import Any
 
-from ..scenarios import LIFT_Q0
+from ..operation.scenarios import LIFT_Q0
 from .cases import INVALID_STATES
 
 STATUS = {0: "fmi2OK", 1: "fmi2Warning", 2: "fmi2Discard", 3: "fmi2Error", 4: "fmi2Fatal"}

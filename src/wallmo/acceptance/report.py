@@ -49,8 +49,8 @@ def _cell(text: str) -> str:
 
 def write_summary(junit: Path, results: Path, out: Path, about: dict[str, Any]) -> list[Path]:
     """Write ``out/summary.md`` (and ``out/plots/<case>.png`` per failed run); return the paths."""
-    from ..system.plots import plot_tracking
-    from ..system.run import read_csv
+    from ..system.presentation.plots import plot_tracking
+    from ..system.masters.run import read_csv
 
     outcomes = read_junit(junit)
     written = []

@@ -18,7 +18,7 @@
 * :mod:`.documentation`: an FMU's documentation/index.html, its readme as HTML.
 * :mod:`.incremental`: build_fmu and build_all, deterministic and incremental.
 
-The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp`.
+The run-time SSP functions (parameter sets, checks, profile embedding) are :mod:`wallmo.system.ssp.format`.
 """
 from .bundle import (BUNDLE_INIT, CORE_DIR, CORE_MODULES, DEFAULTS_FILE, MANIFEST, SLAVE_IMPORTS,  # noqa: F401
                      SUPPORT_IMPORT, bundle_summary, bundled_modules, core_bundle_id, core_files, import_problems,

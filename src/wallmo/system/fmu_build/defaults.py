@@ -4,14 +4,14 @@ its DefaultExperiment, written as JSON (DEFAULTS_FILE) into the FMU's resources.
 The slaves read them at instantiation (wallmo_fmu_support.load_defaults), so that the plant and
 the controller need not bundle the scenarios (and what they import: the joystick, the operator)
 to know their defaults.  The start values are the default scenario's SSP parameter values of the
-FMU's component (:func:`wallmo.system.ssp.scenario_values`), the values a run of it sets;
+FMU's component (:func:`wallmo.system.ssp.format.scenario_values`), the values a run of it sets;
 JSON's shortest float text reads back to the same double.
 """
 from __future__ import annotations
 
 import json
 
-from ..ssp import COMPONENTS, scenario_values
+from ..ssp.format import COMPONENTS, scenario_values
 from .loaders import variables
 
 
@@ -22,8 +22,8 @@ def fmu_defaults(model: str, core) -> dict:
 
     Raises ValueError if a start value is for no parameter of the FMU.
     """
-    name = core.scenarios.DEFAULT_SCENARIO
-    sc = core.scenarios.get(name)
+    name = core.operation.scenarios.DEFAULT_SCENARIO
+    sc = core.operation.scenarios.get(name)
     prefix = next(comp for comp, m in COMPONENTS.items() if m == model) + "."
     start = {key[len(prefix):]: value for key, value in scenario_values(name, core).items()
              if key.startswith(prefix)}

@@ -2,8 +2,8 @@
 and what these import.
 
 A slave (and the helpers) reaches the core only through the core object that load_core hands
-it (``core.plant.Plant``, ``self._core.scenarios.get``), and names the modules it uses so in
-one module-level tuple, ``CORE_MODULES = ("params", "plant")``: :func:`root_problems` holds
+it (``core.robot.plant.Plant``, ``self._core.operation.scenarios.get``), and names the modules it uses so in
+one module-level tuple, ``CORE_MODULES = ("robot.params", "robot.plant")``: :func:`root_problems` holds
 that tuple equal to the ``core.<name>`` uses in the file.  The bundle is these roots and every
 core module they import relatively, directly or through each other (:func:`reached_core`).
 All of it is read from the sources with ast; nothing is imported.
@@ -18,7 +18,7 @@ from typing import Iterable, NamedTuple
 from .sources import CORE_SRC
 
 #: The module-level tuple in which a slave script and the shared helpers name the core modules
-#: they use as ``core.<name>`` (``CORE_MODULES = ("params", "plant")``): the roots of a bundle.
+#: they use as ``core.<name>`` (``CORE_MODULES = ("robot.params", "robot.plant")``): the roots of a bundle.
 #: The host-side modules (simulation, analysis, arrays, study, cli, system/) use numpy, fmpy
 #: and more; a bundle that reaches one is refused.
 CORE_MODULES = "CORE_MODULES"
@@ -91,12 +91,27 @@ def _is_core(node: ast.AST) -> bool:
 
 
 def core_uses(tree: ast.AST) -> dict[str, int]:
-    """{name: first line} of each ``core.<name>`` (or ``self._core.<name>``) in ``tree``."""
+    """{dotted name: first line} of each use of the core object in ``tree``, as far as the
+    attributes go: ``core.robot.params.DEFAULT`` gives ``"robot.params.DEFAULT"``."""
+    attributes = [node for node in ast.walk(tree) if isinstance(node, ast.Attribute)]
+    inner = {id(node.value) for node in attributes}
     uses: dict[str, int] = {}
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Attribute) and _is_core(node.value):
-            uses[node.attr] = min(node.lineno, uses.get(node.attr, node.lineno))
+    for node in attributes:
+        if id(node) in inner:
+            continue
+        names, base = [], node
+        while isinstance(base, ast.Attribute) and not _is_core(base):
+            names.append(base.attr)
+            base = base.value
+        if names and _is_core(base):
+            name = ".".join(reversed(names))
+            uses[name] = min(node.lineno, uses.get(name, node.lineno))
     return uses
+
+
+def _covers(module: str, use: str) -> bool:
+    """Whether the use ``use`` of the core object (core_uses) reaches into ``module``."""
+    return use == module or use.startswith(module + ".")
 
 
 def declared_core(tree: ast.Module) -> tuple[str, ...] | None:
@@ -157,11 +172,12 @@ def root_problems(source: bytes, where: str, core_src: Path = CORE_SRC) -> tuple
     roots = list(refs.declared)
     problems = [f"{where}:{line}: uses core.{name}, which its {CORE_MODULES} does not declare: the FMU "
                 f"bundles only the core modules declared there and what they import"
-                for name, line in sorted(refs.uses.items(), key=lambda x: x[1]) if name not in roots]
+                for name, line in sorted(refs.uses.items(), key=lambda x: x[1])
+                if not any(_covers(root, name) for root in roots)]
     problems += [f"{where}: {CORE_MODULES} declares {name!r}, which it never uses as core.{name}"
-                 for name in roots if name not in refs.uses]
+                 for name in roots if not any(_covers(name, use) for use in refs.uses)]
     problems += [f"{where}: {CORE_MODULES} declares {name!r}, which is not a module of the core ({core_src})"
-                 for name in roots if "." in name or module_file(name, core_src) is None]
+                 for name in roots if module_file(name, core_src) is None]
     problems += [f"{where}:{line}: reaches the core by a computed name, which the build cannot check"
                  for line in refs.computed]
     return roots, problems

@@ -31,7 +31,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from .. import fmi_status
+from . import fmi_status
 from .runtime_linux_stdlib import GLIBC_LIBRARIES, stdlib_cut, stdlib_dir
 
 #: The runtime's folder in the FMU (the front end's LINUX_RUNTIME).

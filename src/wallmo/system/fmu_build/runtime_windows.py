@@ -25,7 +25,7 @@ import sysconfig
 import zipfile
 from pathlib import Path
 
-from .. import fmi_status
+from . import fmi_status
 from .bundle import digest
 from .python_embed import EMBED_DLL, EMBED_RELEASE, MSVC_RUNTIME, embeddable_python, msvc_runtime
 from .stdlib_cut import Module, bundle_modules

@@ -18,8 +18,12 @@ import hashlib
 from pathlib import Path
 
 from ... import __version__
-from ..project import ProjectError
 from .python_embed import cache_folder
+
+
+class ProjectError(RuntimeError):
+    """The FMU sources (a checkout's fmus/, or a wheel's copy of it) cannot be found."""
+
 
 #: The core package (src/wallmo), whose modules are bundled.
 CORE_SRC = Path(__file__).resolve().parents[2]
@@ -62,7 +66,7 @@ READMES = {model: path.parent / "readme.md" for model, path in SLAVES.items()}
 SUPPORT = ROOT / "fmus" / "common" / "wallmo_fmu_support.py"
 #: FMI status front end (C), the FMUs' Linux binary in front of pythonfmu's: a slave's
 #: logged error gives fmi2Error, and the FMI 2.0 state machine is enforced (see
-#: wallmo.system.fmi_status).
+#: wallmo.system.fmu_build.fmi_status).
 FMI_STATUS_SRC = ROOT / "fmus" / "common" / "wallmo_fmi2_status.c"
 #: The module name the slaves import SUPPORT by in the source tree.
 SUPPORT_MODULE = "wallmo_fmu_support"

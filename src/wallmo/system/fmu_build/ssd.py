@@ -1,11 +1,11 @@
 """ssp/SystemStructure.ssd and ssp/<scenario>.ssv generated from the slaves' variable tables and
-:mod:`wallmo.scenarios` (the one source of every number), and the SSP archive packed from them."""
+:mod:`wallmo.operation.scenarios` (the one source of every number), and the SSP archive packed from them."""
 from __future__ import annotations
 
 from pathlib import Path
 
-from ...scenarios import SCENARIO_IDS
-from ..ssp import COMPONENTS, NS, SSD_NAME, bind_parameters, scenario_values, ssv_text, write_zip
+from ...operation.scenarios import SCENARIO_IDS
+from ..ssp.format import COMPONENTS, NS, SSD_NAME, bind_parameters, scenario_values, ssv_text, write_zip
 from .loaders import load_bundled_core, variables
 from .model_description import UNITS
 from .sources import SSP_SRC
@@ -42,7 +42,7 @@ def ssd_text(core=None) -> bytes:
     from lxml import etree
 
     core = core if core is not None else load_bundled_core()
-    install = core.scenarios.get("install")
+    install = core.operation.scenarios.get("install")
     tables = {comp: variables(model, core) for comp, model in COMPONENTS.items()}
     used_units: set[str] = set()
     ssd, ssc = f"{{{NS['ssd']}}}", f"{{{NS['ssc']}}}"

@@ -1,0 +1,1 @@
+"""Operating the arm: the joystick, an operator in the loop, and the scenarios."""

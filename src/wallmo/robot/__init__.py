@@ -1,0 +1,1 @@
+"""The arm: its parameters, kinematics, dynamics, drives and the plant (the robot side)."""

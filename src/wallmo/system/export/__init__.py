@@ -1,0 +1,1 @@
+"""What goes to other tools: reference results and the exported folder of portable FMUs."""

@@ -1,0 +1,1 @@
+"""Running the SSP under the FMI masters (fmpy, libcosim), substituting users' FMUs."""

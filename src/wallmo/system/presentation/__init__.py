@@ -1,0 +1,1 @@
+"""Presentation: plots, progress bars and the text of messages and tables."""

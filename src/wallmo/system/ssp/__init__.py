@@ -1,0 +1,1 @@
+"""The SSP file format: reading, writing and checking WallMo's SSP."""
