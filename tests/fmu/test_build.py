@@ -190,7 +190,7 @@ def test_build_fmus_py_builds_its_own_checkout(built, tmp_path):
         shutil.copytree(fmu_build.ROOT / name, second / name,
                         ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
     shutil.copy(fmu_build.ROOT / "build_fmus.py", second)
-    with open(second / "src" / "wallmo" / "params.py", "a") as f:
+    with open(second / "src" / "wallmo" / "robot" / "params.py", "a") as f:
         f.write("\n# the second checkout's own change\n")
     p = subprocess.run([sys.executable, str(second / "build_fmus.py")], capture_output=True, text=True,
                        cwd=tmp_path, timeout=600)
@@ -208,7 +208,7 @@ def test_only_changed_inputs_rebuild(tmp_path):
     stamp = first.stat().st_mtime_ns
     assert fmu_build.build_fmu("WallMoJoystick", out, core_src=core).stat().st_mtime_ns == stamp
     guid = read_model_description(str(first)).guid
-    with open(core / "params.py", "a") as f:
+    with open(core / "robot" / "params.py", "a") as f:
         f.write("\n# changed\n")
     second = fmu_build.build_fmu("WallMoJoystick", out, core_src=core)
     assert read_model_description(str(second)).guid != guid
@@ -239,40 +239,41 @@ def append(path: Path, code: str) -> int:
 def test_core_importing_outside_the_standard_library_is_refused(tmp_path, code, module):
     core = core_copy(tmp_path)
     at = next(i for i, text in enumerate(code.split("\n")) if module.split(".")[0] in text)
-    line = append(core / "plant.py", code) + at
+    line = append(core / "robot" / "plant.py", code) + at
     with pytest.raises(ValueError) as e:
         fmu_build.core_files("WallMoPlant", core)
     msg = str(e.value)
-    assert f"{core / 'plant.py'}:{line}: imports {module!r}, which is not in the standard library" in msg, msg
-    assert msg.endswith("(plant.py is bundled because wallmo_plant.py declares it in CORE_MODULES)"), msg
+    assert f"{core / 'robot' / 'plant.py'}:{line}: imports {module!r}, which is not in the standard library" in msg, msg
+    assert msg.endswith("(robot/plant.py is bundled because wallmo_plant.py declares it in CORE_MODULES)"), msg
     assert msg.count("\n") == 2, msg                 # one problem: nothing else in the core is refused
     # and so no FMU is built from it; the joystick, which does not bundle the plant, is not refused
     with pytest.raises(ValueError, match=module):
         fmu_build.build_fmu("WallMoPlant", tmp_path / "out", core_src=core)
     assert not (tmp_path / "out" / "WallMoPlant.fmu").exists()
-    assert "plant.py" not in dict(fmu_build.core_files("WallMoJoystick", core))
+    assert "robot/plant.py" not in dict(fmu_build.core_files("WallMoJoystick", core))
 
 
 @pytest.mark.parametrize("code, problem, reason", [
     # a host-side module imported is bundled, and refused for what it imports
-    ("\n\ndef f():\n    from .simulation import simulate\n",
-     "imports 'numpy'", "(simulation.py is bundled because controller.py:{line} imports it)"),
-    ("from . import analysis\n", "imports 'numpy'", "(analysis.py is bundled because controller.py:{line} imports it)"),
-    ("from .system import run\n", "imports 'numpy'", "(system/masters/run.py is bundled because controller.py:{line} imports it)"),
-    ("from .nowhere import x\n", "{controller}:{line}: imports the core module 'nowhere', which is not bundled: "
+    ("\n\ndef f():\n    from ..simulation import simulate\n",
+     "imports 'numpy'", "(simulation.py is bundled because control/controller.py:{line} imports it)"),
+    ("from .. import analysis\n", "imports 'numpy'", "(analysis.py is bundled because control/controller.py:{line} imports it)"),
+    ("from ..system.masters import run\n", "imports 'numpy'",
+     "(system/masters/run.py is bundled because control/controller.py:{line} imports it)"),
+    ("from .nowhere import x\n", "{controller}:{line}: imports the core module 'control.nowhere', which is not bundled: "
      "{core} has no such module", ""),
-    ("from .. import x\n", "{controller}:{line}: 'from .. import x' reaches outside the bundled modules", ""),
+    ("from ... import x\n", "{controller}:{line}: 'from ... import x' reaches outside the bundled modules", ""),
     ("\n\ndef f(name):\n    import importlib\n    return importlib.import_module(name)\n",
      "{controller}:{line}: imports a module by a computed name, which the build cannot check", ""),
 ], ids=["simulation", "analysis", "system", "missing", "outside", "computed"])
 def test_core_importing_what_cannot_be_bundled_is_refused(tmp_path, code, problem, reason):
     core = core_copy(tmp_path)
-    line = append(core / "controller.py", code) + max(i for i, text in enumerate(code.split("\n")) if "import" in text)
+    line = append(core / "control" / "controller.py", code) + max(i for i, text in enumerate(code.split("\n")) if "import" in text)
     with pytest.raises(ValueError) as e:
         fmu_build.core_files("WallMoController", core)
     msg = str(e.value)
     for text in (problem, reason):
-        assert text.format(controller=core / "controller.py", core=core, line=line) in msg, msg
+        assert text.format(controller=core / "control" / "controller.py", core=core, line=line) in msg, msg
 
 
 def test_host_side_modules_may_use_anything_and_a_missing_module_is_named(tmp_path):
@@ -282,8 +283,8 @@ def test_host_side_modules_may_use_anything_and_a_missing_module_is_named(tmp_pa
     (core / "system" / "extra.py").write_text("from fmpy import simulate_fmu\n")
     assert "import numpy" in (core / "simulation.py").read_text()
     assert fmu_build.core_files(None, core) == before
-    (core / "limits.py").unlink()
-    with pytest.raises(ValueError, match=re.escape(f"imports the core module 'limits', which is not bundled: "
+    (core / "control" / "limits.py").unlink()
+    with pytest.raises(ValueError, match=re.escape(f"imports the core module 'control.limits', which is not bundled: "
                                                    f"{core} has no such module")):
         fmu_build.core_files("WallMoController", core)
 
@@ -296,16 +297,17 @@ def test_the_standard_library_and_relative_imports_of_bundled_modules_pass():
 
 
 def test_relative_imports_in_a_bundled_subpackage_resolve_against_its_package(tmp_path):
-    modules = {"params", "limits", "strategies", "strategies.base"}
-    ok = b"from .base import Strategy\nfrom ..limits import guard_path\nfrom .. import params\n"
-    assert fmu_build.import_problems(ok, "s.py", bundled=modules, package=("strategies",)) == []
-    assert "'simulation', which is not bundled" in fmu_build.import_problems(
-        b"from ..simulation import run\n", "s.py", bundled=modules, package=("strategies",))[0]
+    modules = {"robot", "robot.params", "control", "control.limits", "control.strategies", "control.strategies.base"}
+    package = ("control", "strategies")
+    ok = b"from .base import Strategy\nfrom ..limits import guard_path\nfrom ...robot import params\n"
+    assert fmu_build.import_problems(ok, "s.py", bundled=modules, package=package) == []
+    assert "'control.simulation', which is not bundled" in fmu_build.import_problems(
+        b"from ..simulation import run\n", "s.py", bundled=modules, package=package)[0]
     assert "reaches outside" in fmu_build.import_problems(
-        b"from ...x import y\n", "s.py", bundled=modules, package=("strategies",))[0]
+        b"from ....x import y\n", "s.py", bundled=modules, package=package)[0]
     core = core_copy(tmp_path)                       # and through the build: a strategy importing numpy
-    line = append(core / "strategies" / "paper.py", "\n\ndef f():\n    import numpy\n")
-    with pytest.raises(ValueError, match=re.escape(f"{core / 'strategies' / 'paper.py'}:{line + 3}: imports 'numpy'")):
+    line = append(core / "control" / "strategies" / "paper.py", "\n\ndef f():\n    import numpy\n")
+    with pytest.raises(ValueError, match=re.escape(f"{core / 'control' / 'strategies' / 'paper.py'}:{line + 3}: imports 'numpy'")):
         fmu_build.core_files("WallMoController", core)
 
 

@@ -21,10 +21,11 @@ from .test_build import append, core_copy
 MODELS = tuple(fmu_build.SLAVES)
 CORE = f"resources/{fmu_build.CORE_DIR}/"
 #: The sides of the core: the arm with its drives, its control, the operator's side.
-ROBOT = {"params", "state", "kinematics", "dynamics", "drives", "plant"}
-CONTROL = {"primitives", "pathspeed", "limits", "payload", "prediction", "controller", "strategies",
-           "strategies.base", "strategies.nominal", "strategies.paper", "strategies.robust"}
-OPERATION = {"joystick", "operator", "scenarios"}
+ROBOT = {"robot"} | {f"robot.{m}" for m in ("params", "state", "kinematics", "dynamics", "drives", "plant")}
+CONTROL = {"control"} | {f"control.{m}" for m in ("primitives", "pathspeed", "limits", "payload", "prediction",
+                                                   "controller", "strategies", "strategies.base",
+                                                   "strategies.nominal", "strategies.paper", "strategies.robust")}
+OPERATION = {"operation"} | {f"operation.{m}" for m in ("joystick", "operator", "scenarios")}
 
 
 def bundled(fmu: Path) -> dict[str, bytes]:
@@ -52,23 +53,25 @@ def test_each_fmu_holds_exactly_its_computed_bundle(built, model):
     core_modules = {fmu_build.module_name(p.relative_to(fmu_build.CORE_SRC).as_posix())
                     for p in fmu_build.CORE_SRC.rglob("*.py") if "__pycache__" not in p.parts}
     assert modules(built[model]) == set(fmu_build.bundled_modules(model)) < core_modules
-    assert not {"simulation", "analysis", "arrays", "study_cases", "cli", "system"} & modules(built[model])
+    assert not {"simulation", "analysis", "robot.arrays", "cli", "system"} & modules(built[model])
 
 
 def test_the_plant_bundles_the_arm_alone_and_no_fmu_another_sides_modules(built):
     plant, controller, joystick = (modules(built[m]) for m in ("WallMoPlant", "WallMoController", "WallMoJoystick"))
     assert plant == ROBOT
-    assert controller == (ROBOT - {"plant"}) | CONTROL | {"signals"}
-    assert not controller & (OPERATION | {"plant"})
-    assert joystick >= OPERATION and not joystick & ({"plant", "dynamics", "state"} | CONTROL - {"primitives"})
+    assert controller == (ROBOT - {"robot.plant"}) | CONTROL | {"signals"}
+    assert not controller & (OPERATION | {"robot.plant"})
+    assert joystick >= OPERATION and not joystick & ({"robot.plant", "robot.dynamics", "robot.state"}
+                                                     | CONTROL - {"control", "control.primitives"})
 
 
 def test_reached_core_follows_relative_imports_and_says_why():
-    why = reach.reached_core({"plant": "declared"})
+    why = reach.reached_core({"robot.plant": "declared"})
     assert set(why) == ROBOT
-    assert why["plant"] == "declared" and re.fullmatch(r"plant\.py:\d+ imports it", why["dynamics"])
-    strategies = reach.reached_core({"strategies": "declared"})
-    assert {"strategies.robust", "pathspeed", "limits"} <= set(strategies) and "controller" not in strategies
+    assert why["robot.plant"] == "declared" and re.fullmatch(r"robot/plant\.py:\d+ imports it", why["robot.dynamics"])
+    strategies = reach.reached_core({"control.strategies": "declared"})
+    assert {"control.strategies.robust", "control.pathspeed", "control.limits"} <= set(strategies)
+    assert "control.controller" not in strategies
 
 
 def slave_copy(tmp_path: Path, monkeypatch, model: str, edit) -> Path:
@@ -90,15 +93,16 @@ def test_a_slave_using_an_undeclared_core_module_is_refused(tmp_path, monkeypatc
         fmu_build.build_fmu("WallMoPlant", tmp_path / "out")
     assert not (tmp_path / "out" / "WallMoPlant.fmu").exists()
     # declared, it is bundled with what it imports
-    slave.write_text(slave.read_text().replace('CORE_MODULES = ("drives", ', 'CORE_MODULES = ("drives", "limits", '))
-    assert set(fmu_build.bundled_modules("WallMoPlant")) == ROBOT | {"limits"}
+    slave.write_text(slave.read_text().replace('CORE_MODULES = (', 'CORE_MODULES = ("control.limits", '))
+    assert set(fmu_build.bundled_modules("WallMoPlant")) == ROBOT | {"control", "control.limits"}
 
 
 @pytest.mark.parametrize("source, problem", [
-    (b'CORE_MODULES = ("params",)\n', "CORE_MODULES declares 'params', which it never uses as core.robot.params"),
+    (b'CORE_MODULES = ("robot.params",)\n', "CORE_MODULES declares 'robot.params', which it never uses as core.robot.params"),
+    (b'CORE_MODULES = ("params",)\nx = core.robot.params\n', "CORE_MODULES declares 'params', which is not a module"),
     (b'CORE_MODULES = ("nowhere",)\nx = core.nowhere\n', "CORE_MODULES declares 'nowhere', which is not a module"),
     (b'CORE_MODULES = ("strategies.base",)\nx = core.control.strategies\n', "declares 'strategies.base', which is not a module"),
-    (b'CORE_MODULES = ("params",)\nx = core.robot.params\ny = getattr(core, "plant")\n',
+    (b'CORE_MODULES = ("robot.params",)\nx = core.robot.params\ny = getattr(core, "plant")\n',
      "s.py:3: reaches the core by a computed name"),
     (b'CORE_MODULES = tuple(["params"])\nx = core.robot.params\n', "CORE_MODULES must be assigned once, a literal tuple"),
     (b'def f(self):\n    return self._core.robot.plant\n', "s.py:2: uses core.robot.plant, which its CORE_MODULES does not declare"),
@@ -129,14 +133,14 @@ def test_a_module_an_fmu_does_not_bundle_is_no_input_of_it(tmp_path):
         return {model for model in MODELS if after[model] != before[model]}
 
     comment = lambda text: text + "\n# changed\n"      # noqa: E731
-    assert changed("controller.py", comment) == {"WallMoController"}
-    assert changed("strategies/robust.py", comment) == {"WallMoController"}
-    assert changed("plant.py", comment) == {"WallMoPlant"}
-    assert changed("operator.py", comment) == {"WallMoJoystick"}
-    assert changed("params.py", comment) == set(MODELS)
+    assert changed("control/controller.py", comment) == {"WallMoController"}
+    assert changed("control/strategies/robust.py", comment) == {"WallMoController"}
+    assert changed("robot/plant.py", comment) == {"WallMoPlant"}
+    assert changed("operation/operator.py", comment) == {"WallMoJoystick"}
+    assert changed("robot/params.py", comment) == set(MODELS)
     # the scenarios' text is not the plant's input, its defaults are
-    assert changed("scenarios.py", comment) == {"WallMoJoystick"}
-    assert changed("scenarios.py", lambda text: text.replace('DEFAULT_SCENARIO = "install"',
+    assert changed("operation/scenarios.py", comment) == {"WallMoJoystick"}
+    assert changed("operation/scenarios.py", lambda text: text.replace('DEFAULT_SCENARIO = "install"',
                                                              'DEFAULT_SCENARIO = "lift"')) == set(MODELS)
 
 
@@ -145,11 +149,11 @@ def test_a_controller_change_does_not_rebuild_the_plant(tmp_path):
     out = tmp_path / "out"
     plant = fmu_build.build_fmu("WallMoPlant", out, core_src=core)
     stamp = plant.stat().st_mtime_ns
-    append(core / "controller.py", "\n# changed\n")
+    append(core / "control" / "controller.py", "\n# changed\n")
     rebuilt: list[str] = []
     assert fmu_build.build_fmu("WallMoPlant", out, core_src=core, rebuilt=rebuilt) == plant
     assert rebuilt == [] and plant.stat().st_mtime_ns == stamp
-    append(core / "dynamics.py", "\n# changed\n")         # a module the plant bundles: rebuilt
+    append(core / "robot" / "dynamics.py", "\n# changed\n")         # a module the plant bundles: rebuilt
     fmu_build.build_fmu("WallMoPlant", out, core_src=core, rebuilt=rebuilt)
     assert rebuilt == ["WallMoPlant.fmu"]
 
@@ -181,7 +185,8 @@ def test_the_build_says_what_each_fmu_bundles(built):
     lines = fmu_build.bundle_summary()
     assert lines == [f"{model}.fmu bundles the core modules {', '.join(sorted(modules(built[model])))}"
                      for model in MODELS]
-    assert lines[0] == "WallMoPlant.fmu bundles the core modules drives, dynamics, kinematics, params, plant, state"
+    assert lines[0] == ("WallMoPlant.fmu bundles the core modules robot, robot.drives, robot.dynamics, "
+                        "robot.kinematics, robot.params, robot.plant, robot.state")
     p = subprocess.run([sys.executable, str(fmu_build.ROOT / "build_fmus.py"), "--out", str(built["ssp"].parent)],
                        capture_output=True, text=True, timeout=600)
     assert p.returncode == 0 and p.stdout.splitlines()[-3:] == lines, p.stdout + p.stderr

@@ -62,7 +62,7 @@ def test_the_child_interpreter_has_no_numpy(tmp_path):
                                                 ("slide", "paper"), ("move", "robust"), ("install", "nominal")])
 def test_fmus_run_on_the_standard_library_alone_and_equal_fmpy(built, tmp_path, scenario, strategy):
     fmus = unzip_fmus(built, tmp_path)
-    sc = fmu_build.load_bundled_core().scenarios.get(scenario)
+    sc = fmu_build.load_bundled_core().operation.scenarios.get(scenario)
     steps = round(sc.stop_time / sc.step)           # the whole scenario
     proc, out = run_master(fmus, scenario, strategy, steps, tmp_path)
     assert proc.returncode == 0 and out is not None, proc.stderr
@@ -88,7 +88,7 @@ def test_a_bundled_numpy_import_fails_the_harness(built, tmp_path):
     """The harness can fail: the same FMUs with ``import numpy`` added to one bundled
     core module do not load in ``python -I -S``."""
     fmus = unzip_fmus(built, tmp_path)
-    plant = Path(fmus["plant"]) / "resources" / fmu_build.CORE_DIR / "plant.py"
+    plant = Path(fmus["plant"]) / "resources" / fmu_build.CORE_DIR / "robot" / "plant.py"
     source = plant.read_text()
     assert "import numpy" not in source
     plant.write_text(source.replace("from __future__ import annotations\n",

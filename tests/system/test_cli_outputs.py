@@ -243,7 +243,8 @@ def test_build_says_what_it_rebuilt_or_that_all_is_up_to_date():
     lines = run_ok("build").stdout.splitlines()
     assert lines[-1].startswith("up to date: nothing to rebuild in ") and lines[-1].endswith("build")
     # and which core modules each FMU bundles: the plant only the arm's
-    assert "WallMoPlant.fmu bundles the core modules drives, dynamics, kinematics, params, plant, state" in lines
+    assert ("WallMoPlant.fmu bundles the core modules robot, robot.drives, robot.dynamics, robot.kinematics, "
+            "robot.params, robot.plant, robot.state") in lines
 
 
 def test_compare_takes_the_master(built, tmp_path):

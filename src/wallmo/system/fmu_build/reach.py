@@ -109,6 +109,13 @@ def core_uses(tree: ast.AST) -> dict[str, int]:
     return uses
 
 
+def _module_of(use: str, core_src: Path) -> str:
+    """The deepest core module a use of the core object (core_uses) names, else the use itself."""
+    parts = use.split(".")
+    return next((".".join(parts[:n]) for n in range(len(parts), 0, -1)
+                 if module_file(".".join(parts[:n]), core_src) is not None), use)
+
+
 def _covers(module: str, use: str) -> bool:
     """Whether the use ``use`` of the core object (core_uses) reaches into ``module``."""
     return use == module or use.startswith(module + ".")
@@ -170,8 +177,8 @@ def root_problems(source: bytes, where: str, core_src: Path = CORE_SRC) -> tuple
     except ValueError as e:
         return [], [f"{where}: {e}"]
     roots = list(refs.declared)
-    problems = [f"{where}:{line}: uses core.{name}, which its {CORE_MODULES} does not declare: the FMU "
-                f"bundles only the core modules declared there and what they import"
+    problems = [f"{where}:{line}: uses core.{_module_of(name, core_src)}, which its {CORE_MODULES} does not "
+                f"declare: the FMU bundles only the core modules declared there and what they import"
                 for name, line in sorted(refs.uses.items(), key=lambda x: x[1])
                 if not any(_covers(root, name) for root in roots)]
     problems += [f"{where}: {CORE_MODULES} declares {name!r}, which it never uses as core.{name}"
