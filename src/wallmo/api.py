@@ -29,14 +29,15 @@ from .operation import scenarios
 from .control.controller import STRATEGY_IDS
 from .robot.params import DEFAULT, RobotParams
 from .signals import FIELDS, UNITS
+from .system.masters import MASTERS as MASTER_TABLE, run_function
 from .system.masters.run import Run, RunError
 
 __all__ = ["MASTERS", "FIELDS", "UNITS", "Result", "RunError", "RunFailed", "run", "compare", "check_fmu",
            "path_error", "targets", "target_miss", "targets_hit", "efforts_within_limits", "end_stop_time",
            "nan_values", "summary_json", "export"]
 
-#: The co-simulation masters a run can use.
-MASTERS = ("fmpy", "libcosim")
+#: The co-simulation masters a run can use (their table: wallmo.system.masters.MASTERS).
+MASTERS = tuple(MASTER_TABLE)
 
 
 @dataclass
@@ -84,18 +85,10 @@ class RunFailed(RunError):
 
 def runner(master: str) -> Callable[..., Run]:
     """The run function of a master (RunError for an unknown one, or one not installed)."""
-    if master == "libcosim":
-        try:
-            import libcosimpy  # noqa: F401
-
-            from .system.masters.cosim_libcosim import run_libcosim
-        except ImportError:
-            raise RunError("master libcosim needs the libcosimpy package (pip install libcosimpy)") from None
-        return run_libcosim
-    if master == "fmpy":
-        from .system.masters.run import run_fmpy
-        return run_fmpy
-    raise RunError(f"master {master!r} is not one of {', '.join(MASTERS)}")
+    try:
+        return run_function(master)
+    except ValueError as e:
+        raise RunError(str(e)) from None
 
 
 def default_ssp() -> Path:

@@ -27,6 +27,7 @@ from typing import Any, Sequence
 from .operation import scenarios
 from .control.controller import STRATEGY_IDS
 from .robot.params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
+from .system.masters import MASTERS
 from .system.masters.interrupts import INTERRUPTED, INTERRUPTED_LINE
 from .system.presentation.text import table_cell
 
@@ -513,7 +514,7 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
 
     def master_option(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--master", default="fmpy", choices=["fmpy", "libcosim"],
+        p.add_argument("--master", default="fmpy", choices=list(MASTERS),
                        help="co-simulation master (default: fmpy; libcosim needs libcosimpy)")
 
     def profile_option(p: argparse.ArgumentParser, lasts: str) -> None:

@@ -36,7 +36,7 @@ from typing import Any, Iterable, Sequence
 
 from ...operation import scenarios
 from ...robot.params import PAYLOAD_RANGE
-from ..masters import interrupts
+from ..masters import MASTERS, interrupts, run_function
 from ..presentation.text import error_line
 
 #: Columns every row has, first in the table; the run's summary keys follow.
@@ -144,16 +144,6 @@ def _local_profile(text: str) -> Path:
     return path
 
 
-def _runner(master: str):
-    if master == "libcosim":
-        from ..masters.cosim_libcosim import run_libcosim
-        return run_libcosim
-    if master != "fmpy":
-        raise ValueError(f"unknown master {master!r}; known: fmpy, libcosim")
-    from ..masters.run import run_fmpy
-    return run_fmpy
-
-
 def run_case(case: SweepCase, ssp: bytes | str | os.PathLike, profile: str | None = None,
              setup: str = "worker") -> dict[str, Any]:
     """Run one case (in this process) and return its row; never raises.
@@ -180,9 +170,9 @@ def run_case(case: SweepCase, ssp: bytes | str | os.PathLike, profile: str | Non
             params["h_int"] = case.h_int
         if profile is not None:
             params["profile"] = str(_local_profile(profile))
-        if case.master == "fmpy":
+        if MASTERS[case.master].takes_setup:
             params["setup"] = setup
-        run = _runner(case.master)(path, case.scenario, case.strategy, step=case.step, check=False,
+        run = run_function(case.master)(path, case.scenario, case.strategy, step=case.step, check=False,
                                    **params)
         row.update(run.summary)
         if case.scenario == "lift":
