@@ -19,6 +19,7 @@ import os
 import shutil
 import subprocess
 import sys
+import sysconfig
 import zipfile
 from pathlib import Path
 
@@ -74,10 +75,11 @@ def fresh_venv(base: Path, wheel: Path) -> dict:
 
 
 def dependency_folders() -> list[str]:
-    """The folders on this test's path (its site-packages, what their .pth files add), less the
-    checkout and any folder holding a wallmo (an editable install's src/)."""
-    return [p for p in dict.fromkeys(sys.path) if p and Path(p).is_dir() and not (Path(p) / "wallmo").exists()
-            and Path(p).resolve() != CHECKOUT]
+    """This test's environment's site-packages, where wallmo's dependencies are installed.  Not
+    the rest of ``sys.path``: a test run earlier in the same process may have put an FMU's
+    resources/ on it, whose pythonfmu copy has no binaries, and the build would take that one."""
+    paths = sysconfig.get_paths()
+    return [p for p in dict.fromkeys((paths["purelib"], paths["platlib"])) if Path(p).is_dir()]
 
 
 def wallmo(venv: dict, *args: str) -> subprocess.CompletedProcess:
