@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from .robot.params import DEFAULT, RobotParams
 from .control.primitives import Mode
 from .operation.scenarios import ANGLE_TOLERANCE, LIFT_DISTANCE, POSITION_TOLERANCE
+from .robot.params import DEFAULT, RobotParams
 
 
 def active_mode(r: np.ndarray) -> np.ndarray:

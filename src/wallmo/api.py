@@ -25,8 +25,8 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from . import analysis
-from .operation import scenarios
 from .control.controller import STRATEGY_IDS
+from .operation import scenarios
 from .robot.params import DEFAULT, RobotParams
 from .signals import FIELDS, UNITS
 from .system.masters import MASTERS as MASTER_TABLE, run_function

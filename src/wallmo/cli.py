@@ -24,8 +24,8 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from .operation import scenarios
 from .control.controller import STRATEGY_IDS
+from .operation import scenarios
 from .robot.params import H_INT_MAX, H_INT_MIN, PAYLOAD_RANGE
 from .system.masters import MASTERS
 from .system.masters.interrupts import INTERRUPTED, INTERRUPTED_LINE

@@ -17,10 +17,10 @@ from typing import Any, Sequence
 import numpy as np
 
 from .control.controller import Controller, Inputs
-from .robot.plant import Plant
-from .operation.scenarios import Scenario, get
-from .signals import BOOL_FIELDS, FIELDS, INT_FIELDS
 from .control.strategies import Strategy
+from .operation.scenarios import Scenario, get
+from .robot.plant import Plant
+from .signals import BOOL_FIELDS, FIELDS, INT_FIELDS
 
 #: numpy dtype of a result: one field per :data:`FIELDS`.
 DTYPE = np.dtype([(f, np.int32 if f in INT_FIELDS else np.bool_ if f in BOOL_FIELDS

@@ -6,8 +6,8 @@ from typing import Any
 
 from .. import api
 from ..operation import scenarios
-from ..system.studies import cases as study_cases
 from ..robot.params import DEFAULT
+from ..system.studies import cases as study_cases
 from .criteria import (AtRest, EffortsWithinLimits, Finite, MeasuredRun, NoEndStop, OnPath, Reaches, Seated,
                        Travels)
 

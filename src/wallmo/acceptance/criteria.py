@@ -19,9 +19,9 @@ from functools import cached_property
 import numpy as np
 
 from .. import api
-from ..robot.params import DEFAULT
 from ..control.primitives import BY_MODE, Pose, Primitive
 from ..operation.scenarios import POSITION_TOLERANCE, Scenario
+from ..robot.params import DEFAULT
 
 
 def _beyond(value: float, limit: float, text: str, unit: str) -> list[str]:

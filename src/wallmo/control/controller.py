@@ -18,10 +18,10 @@ from typing import Sequence
 from ..robot.drives import HELD
 from ..robot.kinematics import forward, solve_jacobian
 from ..robot.params import DEFAULT, RobotParams
+from ..robot.state import Field, Stateful
 from .payload import PayloadEstimate
 from .prediction import JACOBI_DELAY, Predictor
 from .primitives import BY_MODE, OPERATOR_S_MAX
-from ..robot.state import Field, Stateful
 from .strategies import STRATEGIES, Inputs, Strategy
 
 #: Strategy names and their ids in the controller FMU, by id (the classes: wallmo.control.strategies.STRATEGIES).

@@ -56,8 +56,8 @@ import math
 from dataclasses import dataclass
 from typing import Sequence
 
-from .prediction import JACOBI_DELAY, MAX_DELAY
 from ..robot.state import Field, Stateful
+from .prediction import JACOBI_DELAY, MAX_DELAY
 
 
 @dataclass(frozen=True)

@@ -38,12 +38,12 @@ from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Any, Callable
 
-from ..robot.drives import HELD, SETPOINT_MODES
-from .joystick import Profile
-from ..robot.kinematics import check_joint_limits, forward
-from .operator import REACTION_DELAY, REACTION_DELAY_MAX, Operator
-from ..robot.params import DEFAULT, H_INT_MAX, H_INT_MIN
 from ..control.primitives import OPERATOR_S_MAX, Mode
+from ..robot.drives import HELD, SETPOINT_MODES
+from ..robot.kinematics import check_joint_limits, forward
+from ..robot.params import DEFAULT, H_INT_MAX, H_INT_MIN
+from .joystick import Profile
+from .operator import REACTION_DELAY, REACTION_DELAY_MAX, Operator
 
 #: Start joints of the paper's Lift simulation (panel vertical) [rad, m, rad].
 LIFT_Q0 = (1.1, 0.8, 0.4708)

@@ -4,9 +4,9 @@ from __future__ import annotations
 from typing import ClassVar, NamedTuple, Sequence
 
 from ...robot.params import PAYLOAD_RANGE, RobotParams
+from ...robot.state import Stateful
 from ..prediction import JACOBI_DELAY
 from ..primitives import Pose, Primitive
-from ...robot.state import Stateful
 
 
 class Inputs(NamedTuple):

@@ -12,12 +12,12 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from ..limits import BRAKE_SHARE, guard_path, path_effort_terms
 from ...robot.params import RobotParams
+from ...robot.state import Field
+from ..limits import BRAKE_SHARE, guard_path, path_effort_terms
 from ..pathspeed import RobustPathSpeed
 from ..prediction import JACOBI_DELAY
 from ..primitives import Pose, Primitive
-from ...robot.state import Field
 from .base import Inputs, PathStep, Strategy
 
 #: Time [s] the demand guard leaves the planner to build up its brake from zero to the guard's

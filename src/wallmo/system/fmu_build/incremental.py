@@ -18,8 +18,8 @@ from pathlib import Path
 
 from filelock import FileLock
 
-from . import fmi_status
 from ..ssp.format import check_ssp, read_zip, write_zip
+from . import fmi_status
 from .bundle import CORE_DIR, DEFAULTS_FILE, MANIFEST, SLAVE_IMPORTS, check_imports, core_bundle_id, core_files, \
     digest, manifest, refuse, stage_slave_source, support_module_name, support_problems
 from .defaults import defaults_json

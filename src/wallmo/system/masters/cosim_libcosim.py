@@ -36,9 +36,9 @@ from ...simulation import DTYPE
 from . import interrupts
 from .run import (SOURCES, Run, RunError, checked_substitutes, communication_points, exception_said, finish_run,
                   fmu_error, prepare_run, ssp_with_profile)
+from ..presentation.text import one_line
 from ..ssp.format import COMPONENTS, bound_values, fmu_variables, rebind_ssp
 from .substitute import OPTIONAL_CONNECTORS
-from ..presentation.text import one_line
 
 NS_PER_S = 1_000_000_000
 

@@ -15,8 +15,8 @@ import functools
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-from ...operation import scenarios
 from ...control.controller import STRATEGY_IDS, strategy_name
+from ...operation import scenarios
 from ...operation.joystick import Profile
 from ..ssp.format import fmu_values
 

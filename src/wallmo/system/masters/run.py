@@ -30,14 +30,14 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from ...operation import scenarios
 from ...analysis import summary
+from ...operation import scenarios
 from ...signals import FIELDS, UNITS
 from ...simulation import DTYPE
+from ..presentation.text import one_line
+from ..ssp.format import check_ssp, embed_profile_in_ssp, fmpy_parameter_set
 from . import interrupts, substitute
 from .resolved_scenario import ResolvedScenario, resolve
-from ..ssp.format import check_ssp, embed_profile_in_ssp, fmpy_parameter_set
-from ..presentation.text import one_line
 
 #: Source connector of every result field: (component, variable).
 SOURCES: dict[str, tuple[str, str]] = {

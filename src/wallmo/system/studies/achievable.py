@@ -38,14 +38,14 @@ from typing import Any, Sequence
 import numpy as np
 
 from ... import analysis, simulation
-from ...robot.params import DEFAULT, RobotParams
 from ...control.prediction import JACOBI_DELAY
 from ...control.primitives import Pose, Primitive
-from ...operation.scenarios import LIFT_DISTANCE, STEP, Scenario
-from ...robot.state import Field
 from ...control.strategies.base import Inputs, PathStep, Strategy
-from .cases import BOUND_SPEED, LIFT_WINDOW, StudyCase
+from ...operation.scenarios import LIFT_DISTANCE, STEP, Scenario
+from ...robot.params import DEFAULT, RobotParams
+from ...robot.state import Field
 from . import time_optimal as to
+from .cases import BOUND_SPEED, LIFT_WINDOW, StudyCase
 from .study import PATH_ERROR_STRETCH_MM
 
 #: Share of each effort limit an optimized motion keeps clear of at every sample, so that no

@@ -19,18 +19,18 @@ from typing import Any, Callable
 import numpy as np
 
 from ... import analysis, simulation
-from ...operation import scenarios
 from ...control.controller import STRATEGY_IDS
-from ...robot.drives import HELD, SETPOINT_MODES
-from ...robot.dynamics import arm_model
-from ...robot.kinematics import forward
 from ...control.limits import BRAKE_SHARE, LOAD_MAX, MARGIN, path_brake, stop_speed
-from ...control.strategies.robust import DEMAND_RISE, SHARE_TRUSTED
-from ...robot.params import DEFAULT
 from ...control.payload import payload_interval
 from ...control.prediction import JACOBI_DELAY
 from ...control.primitives import LIFT
+from ...control.strategies.robust import DEMAND_RISE, SHARE_TRUSTED
+from ...operation import scenarios
 from ...operation.scenarios import LIFT_Q0
+from ...robot.drives import HELD, SETPOINT_MODES
+from ...robot.dynamics import arm_model
+from ...robot.kinematics import forward
+from ...robot.params import DEFAULT
 from .cases import (BOUND_PAYLOADS, BOUND_SPEED, LIFT_WINDOW, PAYLOADS, SPEEDS, STEP_CASES, STEPS,
                           VARYING_STEP_RANGE, VARYING_STEP_SEEDS, StudyCase, cases, varying_steps)
 from ..masters.run import publish_outputs, run_fmpy

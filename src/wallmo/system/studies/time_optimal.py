@@ -63,11 +63,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
+from ...operation.scenarios import LIFT_DISTANCE, LIFT_Q0
 from ...robot.arrays import jacobian_dot, mass_matrix
 from ...robot.dynamics import bias_terms
 from ...robot.kinematics import forward, inverse, solve_jacobian
 from ...robot.params import DEFAULT, RobotParams
-from ...operation.scenarios import LIFT_DISTANCE, LIFT_Q0
 
 #: Default toppra grid (number of intervals) for :func:`lift_time_optimal`.
 DEFAULT_GRID = 2000
