@@ -324,3 +324,32 @@ def test_the_side_and_room_checks_can_fail():
     across = ast.parse("from ..masters.run import run_fmpy\n")
     found = {wallmo_parts(n)[1] for n in imported("system/fmu_build/x.py", across)}
     assert found - ROOMS["fmu_build"] - {"fmu_build"} == {"masters"}
+
+
+
+#: What each FMU may bundle (docs/architecture.md), side by side: the side it runs and what that
+#: side stands on, never a side above it.  A side maps to None (any of its modules) or to the only
+#: modules allowed: the controller does not run the plant, and the joystick takes of the arm its
+#: geometry alone and of control only the primitives its stick selects.
+BUNDLES = {
+    "WallMoPlant": {"robot": None},
+    "WallMoController": {"robot": {"robot", "robot.params", "robot.state", "robot.kinematics",
+                                   "robot.dynamics", "robot.drives"},
+                         "control": None, "signals": None},
+    "WallMoJoystick": {"robot": {"robot", "robot.params", "robot.kinematics", "robot.drives"},
+                       "control": {"control", "control.primitives"}, "operation": None, "signals": None},
+}
+
+
+@pytest.mark.parametrize("model", sorted(BUNDLES))
+def test_each_fmu_bundles_its_side_and_what_it_stands_on(model):
+    """From the sources (no build): the modules the FMU's slave and the shared helpers reach."""
+    from wallmo.system import fmu_build
+
+    bundled = set(fmu_build.bundled_modules(model))
+    assert bundled
+    for module in sorted(bundled):
+        side = module.split(".")[0]
+        assert side in BUNDLES[model], f"{model} bundles {module}, of a side it may not carry"
+        allowed = BUNDLES[model][side]
+        assert allowed is None or module in allowed, f"{model} bundles {module}, which its side allows it not"
