@@ -6,7 +6,9 @@ import sys
 import numpy as np
 import pytest
 
-pytest.importorskip("libcosimpy")
+from tests.optional import need
+
+need("libcosimpy")
 
 from wallmo.system.ssp import format as ssp_mod  # noqa: E402
 from wallmo.system.masters.cosim_libcosim import applies_unchanged, run_libcosim  # noqa: E402

@@ -10,6 +10,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.optional import need
+
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -70,7 +72,7 @@ def test_the_safe_bound_section_needs_no_toppra(tmp_path, built):
     assert p.returncode == 0, p.stderr
     assert p.stdout.splitlines()[-1] == "False"
     assert "| 40 |" in p.stdout
-    pytest.importorskip("toppra")
+    need("toppra")
     from wallmo.system.studies import time_optimal as to
     sd, a = to.safe_motion_at(40.0, 0.3, method="toppra")
     assert f"The safe optimal motion at 40 kg brakes at up to {a:.3g} m/s^2 and passes 0.3 m at {sd:.3g} m/s." \

@@ -11,6 +11,7 @@ from wallmo import analysis, simulation
 from wallmo.operation.scenarios import LIFT_DISTANCE, STEP
 from wallmo.system.studies import achievable as ac
 from wallmo.system.studies import time_optimal as to
+from tests.optional import need
 
 
 @pytest.mark.parametrize("mode", [0, 1])
@@ -60,7 +61,7 @@ def test_the_optimized_profile_is_feasible_and_not_slower_than_its_warm_start():
 def test_the_stopping_speed_is_where_the_safe_optimum_passes_0_3_m_when_it_brakes_before():
     # at 40 kg the safe optimum brakes from about 0.27 m, so it passes 0.3 m on the curve;
     # toppra's profile is the independent check
-    pytest.importorskip("toppra")
+    need("toppra")
     v = to.stop_speed_at(40.0, LIFT_DISTANCE)
     sd_40, a_40 = to.safe_motion_at(40.0, LIFT_DISTANCE, grid=400, method="toppra")
     assert v == pytest.approx(sd_40, rel=2e-3)

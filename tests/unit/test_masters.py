@@ -3,13 +3,14 @@ import pytest
 
 from wallmo.system import masters
 from wallmo.system.masters import Master, run_function
+from tests.optional import need
 
 
 def test_each_master_of_the_table_has_its_run_function():
     from wallmo.system.masters.run import run_fmpy
 
     assert run_function("fmpy") is run_fmpy
-    pytest.importorskip("libcosimpy")
+    need("libcosimpy")
     from wallmo.system.masters.cosim_libcosim import run_libcosim
 
     assert run_function("libcosim") is run_libcosim

@@ -21,6 +21,7 @@ from wallmo.robot.arrays import inverse_dynamics
 from wallmo.robot.params import DEFAULT
 from wallmo.operation.scenarios import LIFT_DISTANCE, LIFT_Q0
 from wallmo.system.studies import time_optimal as to
+from tests.optional import need
 
 #: toppra grid for the tests.  Collocation on a uniform grid is first order in
 #: the grid step: measured relative error vs the adaptive integration is
@@ -103,7 +104,7 @@ def test_bad_arguments():
 
 @pytest.mark.parametrize("payload", [40.0, 90.0, 130.0])
 def test_toppra_agrees_with_integration(payload):
-    pytest.importorskip("toppra")
+    need("toppra")
     t_tp = to.lift_time_optimal(payload, grid=GRID, method="toppra")
     t_in = to.lift_time_optimal(payload, method="integration")
     assert t_tp == pytest.approx(t_in, rel=REL_TOL)
@@ -111,14 +112,14 @@ def test_toppra_agrees_with_integration(payload):
 
 @pytest.mark.parametrize("friction, sd_end", [("none", None), ("quadratic", None), ("viscous", 0.0)])
 def test_toppra_agrees_under_other_conditions(friction, sd_end):
-    pytest.importorskip("toppra")
+    need("toppra")
     t_tp = to.lift_time_optimal(90.0, grid=GRID, friction=friction, sd_end=sd_end)
     t_in = to.lift_time_optimal(90.0, method="integration", friction=friction, sd_end=sd_end)
     assert t_tp == pytest.approx(t_in, rel=REL_TOL)
 
 
 def test_toppra_profile_respects_the_torque_limits():
-    pytest.importorskip("toppra")
+    need("toppra")
     p = DEFAULT.with_payload(90.0)
     t, s, sd, sdd = to._toppra_solve(0.3, LIFT_Q0, p, GRID, "viscous", None, return_profile=True)
     # toppra's collocation constraint: tau(s_i, sd_i, sdd_i) within limits at every grid point i < N
@@ -148,7 +149,7 @@ def test_guard_segment_ends_where_q2_reaches_its_margin():
 
 @pytest.mark.parametrize("payload", SAFE_PAYLOADS)
 def test_safe_bound_toppra_agrees_with_integration(payload):
-    pytest.importorskip("toppra")
+    need("toppra")
     t_in = to.safe_lift_time_optimal(payload, method="integration")
     t_tp = to.safe_lift_time_optimal(payload, method="toppra")   # grid 2000: measured <= 6.4e-7 s apart
     assert abs(t_tp - t_in) <= 1e-5
@@ -160,7 +161,7 @@ def test_safe_motion_from_the_integration_agrees_with_toppra(payload):
     """The study's speed at 0.3 m and largest braking deceleration of the safe optimum come from
     the integration (no toppra needed); toppra's grid-2000 profile, where it is installed, gives
     them within 1e-5 and 1e-4 (measured 0.3-2.7e-6 and 0.2-1.3e-5 at 40-130 kg)."""
-    pytest.importorskip("toppra")
+    need("toppra")
     sd_in, a_in = to.safe_motion_at(payload, LIFT_DISTANCE)
     sd_tp, a_tp = to.safe_motion_at(payload, LIFT_DISTANCE, method="toppra")
     assert sd_in == pytest.approx(sd_tp, rel=1e-5)
@@ -189,7 +190,7 @@ def test_safe_bound_brakes_before_the_lift_height_at_40kg():
 
 
 def test_safe_profile_stops_at_the_segment_end_within_the_limits():
-    pytest.importorskip("toppra")
+    need("toppra")
     p = DEFAULT.with_payload(40.0)
     s_end = to.guard_segment_end()
     _, s, sd, sdd = to._toppra_solve(s_end, LIFT_Q0, p, 1000, "viscous", 0.0, return_profile=True)
