@@ -255,6 +255,8 @@ BUILDERS: dict[str, Callable[..., Scenario]] = {
     "operator": operator}
 #: Scenario ids of the joystick FMU (0 = the profile in profile_file).
 SCENARIO_IDS = {1: "lift", 2: "slide", 3: "move", 4: "install", 5: "operator"}
+#: The joystick FMU's id of each scenario it plays by id (SCENARIO_IDS read the other way).
+SCENARIO_ID = {name: i for i, name in SCENARIO_IDS.items()}
 #: The scenario a bare run means.
 DEFAULT_SCENARIO = "install"
 

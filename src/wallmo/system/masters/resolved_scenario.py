@@ -5,8 +5,8 @@ the master gives the FMUs, whether the joystick FMU plays the stick as its built
 (by id) or needs a per-run copy with the profile embedded, the step and stop time, the targets
 of the summary, the provenance.  :func:`resolve` decides them all from the scenario's name, the
 run's parameters and the strategy, once, and the run hands the :class:`ResolvedScenario` down.
-It is a module of its own because it is neither the SSP format (:mod:`.ssp`, which only turns a
-Scenario into values) nor one master: both masters (:mod:`.run`, :mod:`.cosim_libcosim`) and
+It is a module of its own because it is neither the SSP format (:mod:`..ssp.format`, which only
+turns a Scenario into values) nor one master: both masters (:mod:`.run`, :mod:`.cosim_libcosim`) and
 the API's candidate check read the same object.
 """
 from __future__ import annotations
@@ -19,9 +19,6 @@ from ...control.controller import STRATEGY_IDS, strategy_name
 from ...operation import scenarios
 from ...operation.joystick import Profile
 from ..ssp.format import fmu_values
-
-#: The joystick FMU's id of each scenario it plays built in.
-JOYSTICK_IDS = {name: i for i, name in scenarios.SCENARIO_IDS.items()}
 
 
 @dataclass(frozen=True)
@@ -67,12 +64,12 @@ def resolve(name: str, strategy: str | int, params: Mapping[str, Any]) -> Resolv
     strategy, a value the scenario refuses or a bad profile CSV."""
     builder_params = {k: v for k, v in params.items() if k != "profile"}
     sc = scenarios.get(name, **builder_params)
-    builtin = (name in JOYSTICK_IDS and sc.operator is None
+    builtin = (name in scenarios.SCENARIO_ID and sc.operator is None
                # with no parameter the stick is the built-in one; else the CSV an embedded copy
                # would hold (full precision, -0.0 kept) says it: equal text, equal run
                and (not builder_params or sc.profile.to_csv() == _builtin_profile_csv(name)))
     # an operator in the loop plays no profile: the joystick is told the task by id
-    values = fmu_values(sc, JOYSTICK_IDS[name] if builtin or sc.operator is not None else None)
+    values = fmu_values(sc, scenarios.SCENARIO_ID[name] if builtin or sc.operator is not None else None)
     values["controller.strategy"] = STRATEGY_IDS[strategy_name(strategy)]
     profile = params.get("profile")
     if profile is not None:

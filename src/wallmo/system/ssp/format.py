@@ -138,8 +138,7 @@ def scenario_values(name: str, core=None) -> dict[str, Any]:
     parameter sets hold them (``core``: the core whose scenarios define them, by default the
     package).  A run's values, with its parameters, are :mod:`.resolved_scenario`'s."""
     core = core if core is not None else _package()
-    ids = {v: k for k, v in core.operation.scenarios.SCENARIO_IDS.items()}
-    return fmu_values(core.operation.scenarios.get(name), ids.get(name))
+    return fmu_values(core.operation.scenarios.get(name), core.operation.scenarios.SCENARIO_ID.get(name))
 
 
 def _ssv_value_element(value: Any) -> tuple[str, str]:
